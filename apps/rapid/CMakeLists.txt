@@ -1,0 +1,10 @@
+# The `rapid` command line: one binary, one file per subcommand.
+add_executable(rapid
+  main.cpp
+  cmd_tracks.cpp
+  cmd_sim.cpp
+  cmd_bench.cpp
+  common.cpp
+)
+target_link_libraries(rapid PRIVATE rapid::solver rapid::io CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_options(rapid PRIVATE -Wall -Wextra -Wno-unused-parameter)

@@ -1,0 +1,10 @@
+# rapid_io: files around the core (track files, race logs, SVG). May use nlohmann-json; no HTTP.
+add_library(rapid_io
+  src/track_files.cpp
+  src/svg.cpp
+  src/race_log.cpp
+)
+add_library(rapid::io ALIAS rapid_io)
+target_include_directories(rapid_io PUBLIC include)
+target_link_libraries(rapid_io PUBLIC rapid::solver PRIVATE nlohmann_json::nlohmann_json)
+target_compile_options(rapid_io PRIVATE -Wall -Wextra -Wno-unused-parameter)
