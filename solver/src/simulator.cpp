@@ -1,1 +1,345 @@
-// placeholder: being written
+#include "rapid/solver/simulator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+
+namespace rapid::solver {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kClampTolerance = 1e-6;
+
+// Top 53 bits of the engine as a double in [0, 1): unlike std::uniform_real_distribution this is
+// the same on every standard library, so a seed gives the same grid everywhere.
+double unit_draw(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
+
+Eigen::VectorXd grid_state(ModelKind model, const Eigen::Vector2d& p, double heading,
+                           double speed) {
+  if (model == ModelKind::dubins) {
+    Eigen::VectorXd x(4);
+    x << p.x(), p.y(), speed, heading;
+    return x;
+  }
+  Eigen::VectorXd x(6);
+  x << p.x(), p.y(), kGridAltitude, 0.0, 0.0, heading;
+  return x;
+}
+
+// Closed tracks: the representative of a wrapped s in [ref - length / 2, ref + length / 2).
+double unwrap_near(const Track& track, double s, double ref) {
+  if (!track.closed()) return s;
+  const double length = track.length();
+  const double low = ref - 0.5 * length;
+  double offset = std::fmod(s - low, length);
+  if (offset < 0) offset += length;
+  return low + offset;
+}
+
+// Progress near the previous value; the global search when the local one loses the track.
+TrackFrame follow(const Track& track, const Eigen::VectorXd& x, double s_prev) {
+  TrackFrame frame = track.project(x(0), x(1), s_prev);
+  if (!frame.converged) {
+    frame = track.locate(x(0), x(1));
+    frame.s = unwrap_near(track, frame.s, s_prev);
+  }
+  return frame;
+}
+
+bool offtrack(const TrackFrame& frame, double radius) {
+  return frame.e > frame.w_left - radius || frame.e < -(frame.w_right - radius);
+}
+
+// Clamps u into the model's control bounds; true if it moved by more than kClampTolerance.
+bool clamp_control(ModelKind model, const AgentLimits& limits, Eigen::VectorXd& u) {
+  const Eigen::VectorXd before = u;
+  if (model == ModelKind::dubins) {
+    u(0) = std::clamp(u(0), limits.a_min, limits.a_max);
+    u(1) = std::clamp(u(1), -limits.omega_max, limits.omega_max);
+  } else {
+    // Racing is planar: vz and the angular rates are bounded to zero; planar speed <= v_max.
+    const double speed = std::hypot(u(0), u(1));
+    if (speed > limits.v_max) u.head<2>() *= limits.v_max / speed;
+    u.tail(4).setZero();
+  }
+  return (u - before).lpNorm<Eigen::Infinity>() > kClampTolerance;
+}
+
+// The simulator's own last resort when a planner gives no usable control: brake straight (Dubins,
+// never below v_min so the car does not reverse) or hover (quadrotor).
+Eigen::VectorXd brake_control(ModelKind model, const AgentLimits& limits, const Eigen::VectorXd& x,
+                              double dt) {
+  if (model == ModelKind::dubins) {
+    Eigen::VectorXd u(2);
+    const double a_to_v_min = (limits.v_min - x(2)) / dt;
+    u << std::min(0.0, std::max(limits.a_min, a_to_v_min)), 0.0;
+    return u;
+  }
+  return Eigen::VectorXd::Zero(6);
+}
+
+bool usable_first_control(const PlanResult& plan, int ego, int nu) {
+  if (ego < 0 || ego >= static_cast<int>(plan.plans.size()) || !plan.plans[ego]) return false;
+  const Trajectory& own = *plan.plans[ego];
+  if (own.controls.empty() || own.controls.front().size() != nu) return false;
+  return own.controls.front().allFinite();
+}
+
+}  // namespace
+
+std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<AgentSpec>& agents,
+                                         const GridOptions& grid, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  const double front = grid.front_s.value_or(track.start_s() - 0.5);
+  std::vector<Eigen::VectorXd> states;
+  states.reserve(agents.size());
+  for (std::size_t k = 0; k < agents.size(); ++k) {
+    const double ds = grid.jitter * (2.0 * unit_draw(rng) - 1.0);
+    const double de = grid.jitter * (2.0 * unit_draw(rng) - 1.0);
+    const double s = front - static_cast<double>(k) * grid.gap + ds;
+    const double e = (k % 2 == 0 ? grid.lateral : -grid.lateral) + de;
+    const Eigen::Vector2d p = track.position(s) + e * track.normal(s);
+    states.push_back(grid_state(agents[k].model, p, track.heading(s), grid.speed));
+  }
+  return states;
+}
+
+Result<Simulator> Simulator::create(std::shared_ptr<const Track> track,
+                                    std::vector<SimAgent> agents, PlannerOptions options,
+                                    SimOptions sim, PlannerFactory factory) {
+  if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
+  if (agents.empty()) {
+    return make_error(ErrorCode::invalid_argument, "a race needs at least one agent", "agents");
+  }
+  if (!factory) return make_error(ErrorCode::invalid_argument, "no planner factory", "factory");
+  if (auto errors = options.validate(); !errors.empty()) return errors.front();
+  for (std::size_t i = 0; i < agents.size(); ++i) {
+    auto errors = validate(agents[i].spec, "agents[" + std::to_string(i) + "].");
+    if (!errors.empty()) return errors.front();
+  }
+  if (sim.max_steps < 1) {
+    return make_error(ErrorCode::out_of_range, "max_steps must be >= 1", "max_steps");
+  }
+  const GridOptions& g = sim.grid;
+  if (!std::isfinite(g.gap) || g.gap < 0 || !std::isfinite(g.lateral) || !std::isfinite(g.speed) ||
+      !std::isfinite(g.jitter) || g.jitter < 0 || (g.front_s && !std::isfinite(*g.front_s))) {
+    return make_error(ErrorCode::out_of_range,
+                      "grid: gap and jitter must be finite and >= 0; lateral, speed and front_s "
+                      "finite",
+                      "grid");
+  }
+
+  Simulator out;
+  std::vector<AgentSpec> specs;
+  for (const SimAgent& a : agents) {
+    specs.push_back(a.spec);
+    out.models_.push_back(make_dynamics(a.spec.model));
+  }
+  if (sim.initial_states) {
+    if (sim.initial_states->size() != agents.size()) {
+      return make_error(ErrorCode::invalid_argument,
+                        "initial_states has " + std::to_string(sim.initial_states->size()) +
+                            " states for " + std::to_string(agents.size()) + " agents",
+                        "initial_states");
+    }
+    for (std::size_t i = 0; i < agents.size(); ++i) {
+      const Eigen::VectorXd& x = (*sim.initial_states)[i];
+      Status ok = validate_state(*out.models_[i], x.data(), static_cast<int>(x.size()),
+                                 "initial_states[" + std::to_string(i) + "]");
+      if (!ok) return ok.error();
+    }
+    out.initial_ = *sim.initial_states;
+  } else {
+    out.initial_ = grid_states(*track, specs, sim.grid, sim.seed);
+  }
+
+  RaceSetup setup{track, specs, options};
+  for (std::size_t i = 0; i < agents.size(); ++i) {
+    auto planner = factory(agents[i].planner, setup, static_cast<int>(i));
+    if (!planner) return planner.error();
+    if (!planner.value()) {
+      return make_error(ErrorCode::invalid_argument, "the planner factory returned no planner",
+                        "agents[" + std::to_string(i) + "].planner");
+    }
+    out.planners_.push_back(std::move(planner).value());
+  }
+  out.track_ = std::move(track);
+  out.agents_ = std::move(agents);
+  out.options_ = std::move(options);
+  out.sim_ = std::move(sim);
+  return out;
+}
+
+SimResult Simulator::run() {
+  const Track& track = *track_;
+  const int n = static_cast<int>(agents_.size());
+  const double dt = options_.dt;
+  const double finish_s = track.finish_s();
+  for (auto& planner : planners_) planner->reset();
+
+  SimResult result;
+  result.agents.resize(n);
+  for (int i = 0; i < n; ++i) {
+    result.agents[i].id = agents_[i].spec.id;
+    result.agents[i].planner = to_string(agents_[i].planner);
+  }
+
+  std::vector<Eigen::VectorXd> states = initial_;
+  std::vector<double> progress(n);
+  std::vector<TrackFrame> frames(n);
+  std::vector<bool> racing(n, true);
+  for (int i = 0; i < n; ++i) {
+    const TrackFrame global = track.locate(states[i](0), states[i](1));
+    progress[i] = unwrap_near(track, global.s, track.start_s());
+    frames[i] = follow(track, states[i], progress[i]);
+    progress[i] = frames[i].s;
+    if (progress[i] >= finish_s) {  // already past the line: finished before the race began
+      racing[i] = false;
+      result.agents[i].finished = true;
+      result.agents[i].finish_time = 0.0;
+    }
+  }
+
+  // Collisions and off-track steps of the agents that raced into this snapshot.
+  auto check_snapshot = [&](int step, const std::vector<bool>& active) {
+    const double time = step * dt;
+    for (int i = 0; i < n; ++i) {
+      if (active[i] && offtrack(frames[i], agents_[i].spec.limits.radius)) {
+        ++result.agents[i].offtrack_steps;
+      }
+    }
+    for (int a = 0; a < n; ++a) {
+      for (int b = a + 1; b < n; ++b) {
+        if (!active[a] || !active[b]) continue;
+        const Eigen::Vector2d pa = states[a].head<2>(), pb = states[b].head<2>();
+        const double d = (pa - pb).norm();
+        if (d >= options_.d_min) continue;
+        result.collisions.push_back(CollisionEvent{step, time, a, b, d, 0.5 * (pa + pb)});
+        for (auto [self, other] : {std::pair{a, b}, std::pair{b, a}}) {
+          AgentReport& r = result.agents[self];
+          ++r.collisions;
+          if (std::find(r.collided_with.begin(), r.collided_with.end(), other) ==
+              r.collided_with.end()) {
+            r.collided_with.push_back(other);
+          }
+        }
+      }
+    }
+  };
+  check_snapshot(0, racing);
+
+  int step = 0;
+  auto anyone_racing = [&] {
+    return std::find(racing.begin(), racing.end(), true) != racing.end();
+  };
+  while (anyone_racing() && step < sim_.max_steps) {
+    const double time = step * dt;
+    SimStep record;
+    record.time = time;
+    record.states = states;
+    record.controls.assign(n, std::nullopt);
+    record.solve_ms.assign(n, kNaN);
+    record.plan_status.assign(n, "");
+    record.iterations.assign(n, -1);
+    record.ego_plans.assign(n, std::nullopt);
+
+    PlanRequest request;
+    request.stamp = time;
+    request.states.resize(n);
+    for (int i = 0; i < n; ++i) {
+      if (racing[i]) request.states[i] = states[i];
+    }
+
+    std::vector<Eigen::VectorXd> next = states;
+    for (int i = 0; i < n; ++i) {
+      if (!racing[i]) continue;
+      const Dynamics& model = *models_[i];
+      const AgentLimits& limits = agents_[i].spec.limits;
+      AgentReport& report = result.agents[i];
+      Result<PlanResult> plan = planners_[i]->plan(request);
+      Eigen::VectorXd u;
+      bool usable = false;
+      bool fallback = false;
+      if (plan) {
+        const PlanResult& p = plan.value();
+        record.solve_ms[i] = p.solve_ms;
+        record.iterations[i] = p.iterations;
+        record.plan_status[i] = to_string(p.status);
+        report.solve_ms_samples.push_back(p.solve_ms);
+        fallback = p.fallback;
+        usable = usable_first_control(p, i, model.nu());
+        if (usable) u = p.plans[i]->controls.front();
+        if (sim_.record_plans && i < static_cast<int>(p.plans.size())) {
+          record.ego_plans[i] = p.plans[i];
+        }
+      }
+      if (!usable) {
+        // An Error, or a result without a first control of the ego's own plan: brake.
+        ++report.failed_plans;
+        fallback = true;
+        record.plan_status[i] = "error";
+        u = brake_control(model.kind(), limits, states[i], dt);
+      }
+      if (fallback) ++report.fallbacks;
+      if (clamp_control(model.kind(), limits, u)) ++report.clamped_controls;
+      model.step(states[i].data(), u.data(), dt, next[i].data());
+      record.controls[i] = u;
+    }
+
+    const std::vector<bool> active = racing;
+    for (int i = 0; i < n; ++i) {
+      if (!active[i]) continue;
+      frames[i] = follow(track, next[i], progress[i]);
+      const double s_new = frames[i].s;
+      if (s_new >= finish_s && progress[i] < finish_s) {
+        // Linear in s between the two snapshots that straddle the line.
+        const double fraction = (finish_s - progress[i]) / (s_new - progress[i]);
+        result.agents[i].finished = true;
+        result.agents[i].finish_time = time + fraction * dt;
+        racing[i] = false;
+      }
+      progress[i] = s_new;
+    }
+    states = std::move(next);
+    result.log.push_back(std::move(record));
+    ++step;
+    check_snapshot(step, active);
+  }
+
+  SimStep last;
+  last.time = step * dt;
+  last.states = states;
+  last.controls.assign(n, std::nullopt);
+  last.solve_ms.assign(n, kNaN);
+  last.plan_status.assign(n, "");
+  last.iterations.assign(n, -1);
+  last.ego_plans.assign(n, std::nullopt);
+  result.log.push_back(std::move(last));
+
+  result.steps = step;
+  result.stalled = anyone_racing();
+  for (int i = 0; i < n; ++i) {
+    AgentReport& r = result.agents[i];
+    std::sort(r.collided_with.begin(), r.collided_with.end());
+    r.solve_ms = summarize(r.solve_ms_samples);
+    r.final_progress = progress[i];
+  }
+
+  result.order.resize(n);
+  std::iota(result.order.begin(), result.order.end(), 0);
+  std::stable_sort(result.order.begin(), result.order.end(), [&](int a, int b) {
+    const AgentReport &ra = result.agents[a], &rb = result.agents[b];
+    if (ra.finished != rb.finished) return ra.finished;
+    if (ra.finished) return *ra.finish_time < *rb.finish_time;
+    return ra.final_progress > rb.final_progress;
+  });
+  if (result.agents[result.order.front()].finished) result.winner = result.order.front();
+  return result;
+}
+
+}  // namespace rapid::solver

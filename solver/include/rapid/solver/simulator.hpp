@@ -1,0 +1,145 @@
+#pragma once
+// Closed-loop race simulator. Every step each agent's own planner sees the true current states of
+// all agents (and nothing else: no peeking at another agent's plan); the first control of its plan
+// is applied to the true dynamics; time advances dt. An agent that crosses the finish line is
+// held at its crossing state and leaves the other agents' problems.
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "rapid/solver/planner.hpp"
+#include "rapid/solver/stats.hpp"
+
+namespace rapid::solver {
+
+// Starting grid: agent 0 furthest ahead. Agent k stands k * gap metres of arc length behind
+// `front_s` (default: 0.5 m behind the start line), at lateral offset +lateral (k even) or
+// -lateral (k odd), heading along the track, at `speed`.
+// States: Dubins [px, py, speed, heading]; quadrotor [px, py, kGridAltitude, 0, 0, heading] (the
+// single integrator carries no speed: it starts at rest).
+// Jitter: slot k's s and e each move by an independent uniform draw in [-jitter, jitter] from a
+// std::mt19937_64 seeded with `seed` (draws in slot order, s then e), mapped to [0, 1) by taking
+// the top 53 bits, so the grid is the same on every standard library.
+struct GridOptions {
+  double gap = 1.2;               // [m] of arc length between consecutive grid slots
+  double lateral = 0.35;          // [m] alternating lateral offset (agent 0 to the left)
+  double speed = 1.0;             // initial speed [m/s] (Dubins)
+  std::optional<double> front_s;  // arc length of slot 0; default start_s - 0.5
+  double jitter = 0.0;  // uniform random perturbation of each slot's s and e [m], from seed
+};
+
+// Altitude of a quadrotor on the grid [m] (held during the race: vz is bounded to zero).
+inline constexpr double kGridAltitude = 0.5;
+
+struct SimOptions {
+  int max_steps = 600;  // a race still running after this many steps is stalled and ends
+  std::uint64_t seed = 1;
+  GridOptions grid;
+  // Explicit initial states (race order); overrides the grid when set.
+  std::optional<std::vector<Eigen::VectorXd>> initial_states;
+  bool record_plans = false;  // keep every planner's full plan in the log (large)
+};
+
+// log[k] holds the true states at time k * dt and what each agent did from there (its applied
+// control, solve time, status); the last entry holds the final states and no controls, so the log
+// has steps + 1 entries.
+struct SimStep {
+  double time = 0;
+  std::vector<Eigen::VectorXd> states;                   // true states at `time` (all agents)
+  std::vector<std::optional<Eigen::VectorXd>> controls;  // applied (nullopt: finished)
+  std::vector<double> solve_ms;                          // per agent (NaN if it did not plan)
+  std::vector<std::string> plan_status;  // per agent ("" if it did not plan, "error"
+                                         // if plan() returned an Error)
+  std::vector<int> iterations;           // per agent, PlanResult::iterations (-1: none)
+  std::vector<std::optional<Trajectory>>
+      ego_plans;  // each agent's own planned trajectory (if recorded)
+};
+
+struct CollisionEvent {
+  int step = 0;
+  double time = 0;
+  int a = 0, b = 0;       // agents, a < b
+  double distance = 0;    // centre distance [m], < d_min
+  Eigen::Vector2d where;  // midpoint
+};
+
+struct AgentReport {
+  std::string id;
+  std::string planner;
+  bool finished = false;
+  std::optional<double> finish_time;  // interpolated crossing of the finish line [s]
+  int collisions = 0;                 // collision events this agent took part in
+  std::vector<int> collided_with;     // race indices
+  int offtrack_steps = 0;             // steps with |e| beyond the half-width minus radius
+  int fallbacks = 0;                  // plans with a fallback status
+  int failed_plans = 0;               // plan() returned an Error (counts as a brake fallback)
+  // Applied controls the simulator had to clamp to the agent's bounds by more than 1e-6 (a planner
+  // bug signal: a plan should already respect them).
+  int clamped_controls = 0;
+  Summary solve_ms;
+  std::vector<double> solve_ms_samples;
+  double final_progress = 0;  // unwrapped s at the end [m]
+};
+
+struct SimResult {
+  std::optional<int> winner;  // first to finish (ties: earlier interpolated time, then index)
+  std::vector<int> order;     // final order: finished by time, then the others by progress
+  std::vector<AgentReport> agents;
+  std::vector<CollisionEvent> collisions;  // one event per pair and step with d < d_min
+  int steps = 0;
+  bool stalled = false;      // max_steps reached with agents still racing
+  std::vector<SimStep> log;  // every step
+};
+
+struct SimAgent {
+  AgentSpec spec;
+  PlannerKind planner = PlannerKind::rapid;
+};
+
+// Makes the planner of one ego agent (make_planner in production; tests inject fakes).
+using PlannerFactory =
+    std::function<Result<std::unique_ptr<Planner>>(PlannerKind, const RaceSetup&, int ego)>;
+
+class Simulator {
+ public:
+  // Planners are made from `setup` with make_planner for each agent (each its own ego).
+  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
+                                  PlannerOptions options, SimOptions sim) {
+    return create(std::move(track), std::move(agents), std::move(options), std::move(sim),
+                  make_planner);
+  }
+  // Same with another planner factory. Validates the options, the agents and the initial states;
+  // the first Error found is returned (field names as in validate(): "agents[1].v_max", ...).
+  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
+                                  PlannerOptions options, SimOptions sim, PlannerFactory factory);
+  // Runs one race from the initial states. The planners are reset first, so run() can be called
+  // again and gives the same result (up to solve times).
+  SimResult run();
+
+  const Track& track() const { return *track_; }
+  const std::vector<SimAgent>& agents() const { return agents_; }
+  const PlannerOptions& options() const { return options_; }
+  const SimOptions& sim_options() const { return sim_; }
+  const std::vector<Eigen::VectorXd>& initial_states() const { return initial_; }
+
+ private:
+  Simulator() = default;
+  std::shared_ptr<const Track> track_;
+  std::vector<SimAgent> agents_;
+  PlannerOptions options_;
+  SimOptions sim_;
+  std::vector<std::shared_ptr<const Dynamics>> models_;
+  std::vector<std::unique_ptr<Planner>> planners_;
+  std::vector<Eigen::VectorXd> initial_;
+};
+
+// The grid's initial states for the given agents (deterministic for grid.jitter and seed).
+std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<AgentSpec>& agents,
+                                         const GridOptions& grid, std::uint64_t seed);
+
+}  // namespace rapid::solver
