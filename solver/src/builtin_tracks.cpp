@@ -1,1 +1,111 @@
-// placeholder: being written
+#include "rapid/solver/builtin_tracks.hpp"
+
+#include <cmath>
+#include <numbers>
+
+namespace rapid::solver {
+namespace {
+
+// Draws a centerline from straights and circular arcs, one point every ~kStep metres.
+class Turtle {
+ public:
+  Turtle(double x, double y, double heading, double w) : x_(x), y_(y), th_(heading), w_(w) {
+    emit();
+  }
+
+  void straight(double len) {
+    const int n = std::max(1, static_cast<int>(std::round(len / kStep)));
+    const double d = len / n;
+    for (int i = 0; i < n; ++i) {
+      x_ += d * std::cos(th_);
+      y_ += d * std::sin(th_);
+      emit();
+    }
+  }
+
+  // Arc of `radius` through `degrees` (positive: turn left).
+  void arc(double radius, double degrees) {
+    const double angle = degrees * std::numbers::pi / 180.0;
+    const double len = radius * std::abs(angle);
+    const int n = std::max(2, static_cast<int>(std::round(len / kStep)));
+    const double sign = angle > 0 ? 1.0 : -1.0;
+    const double cx = x_ - sign * radius * std::sin(th_);
+    const double cy = y_ + sign * radius * std::cos(th_);
+    const double th0 = th_;
+    for (int i = 1; i <= n; ++i) {
+      th_ = th0 + angle * i / n;
+      x_ = cx + sign * radius * std::sin(th_);
+      y_ = cy - sign * radius * std::cos(th_);
+      emit();
+    }
+  }
+
+  std::vector<TrackPoint> points;
+
+ private:
+  static constexpr double kStep = 0.25;
+  void emit() { points.push_back(TrackPoint{x_, y_, w_, w_}); }
+  double x_, y_, th_, w_;
+};
+
+TrackSpec oval() {
+  // Starts in the middle of the bottom straight so the grid behind s = 0 is straight too.
+  Turtle t(7.5, 0.0, 0.0, 1.25);
+  t.straight(7.5);
+  t.arc(5.0, 180);
+  t.straight(15.0);
+  t.arc(5.0, 180);
+  t.straight(7.5);
+  TrackSpec spec;
+  spec.name = "oval";
+  spec.points = std::move(t.points);
+  spec.points.pop_back();  // back at the first point
+  spec.closed = true;
+  spec.start_s = 0.0;
+  spec.laps = 1;
+  return spec;
+}
+
+// 3 m grid + 7 m straight, a right hairpin of radius 2.25 m, a short straight back, a left-right
+// S of radius 3 m, then the run to the finish: about 34.5 m.
+TrackSpec hairpin_layout(const std::string& name, double half_width) {
+  Turtle t(0.0, 0.0, 0.0, half_width);
+  t.straight(10.0);
+  t.arc(2.25, -180);
+  t.straight(4.0);
+  t.arc(3.0, 90);
+  t.arc(3.0, -90);
+  t.straight(4.0);
+  TrackSpec spec;
+  spec.name = name;
+  spec.points = std::move(t.points);
+  spec.closed = false;
+  spec.start_s = kDefaultOpenStartOffset;
+  return spec;
+}
+
+}  // namespace
+
+std::vector<std::string> builtin_track_names() {
+  return {"oval", "hairpin", "narrow"};
+}
+
+TrackSpec builtin_track_spec(const std::string& name) {
+  if (name == "oval") return oval();
+  if (name == "hairpin") return hairpin_layout("hairpin", 1.0);
+  if (name == "narrow") return hairpin_layout("narrow", 0.75);
+  return TrackSpec{};
+}
+
+Result<Track> builtin_track(const std::string& name) {
+  TrackSpec spec = builtin_track_spec(name);
+  if (spec.points.empty()) {
+    std::string list;
+    for (const auto& n : builtin_track_names()) list += (list.empty() ? "" : ", ") + n;
+    return make_error(ErrorCode::invalid_argument,
+                      "unknown built-in track '" + name + "' (known: " + list + ")", "track");
+  }
+  return Track::build(std::move(spec));
+}
+
+}  // namespace rapid::solver

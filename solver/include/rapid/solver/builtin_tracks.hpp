@@ -1,0 +1,23 @@
+#pragma once
+// Built-in tracks, pure data in metres (see docs/tracks.md for their layout):
+//   oval     closed, two 15 m straights and two 5 m-radius semicircles, half-widths 1.25 m
+//   hairpin  open, 3 m grid, straight, a 2.25 m-radius hairpin, an S, finish; half-widths 1.0 m
+//   narrow   the hairpin layout with half-widths 0.75 m, for three agents
+// Every built-in passes curvature_issues(0.15) with margin and does not overlap itself.
+#include <string>
+#include <vector>
+
+#include "rapid/solver/error.hpp"
+#include "rapid/solver/track.hpp"
+
+namespace rapid::solver {
+
+std::vector<std::string> builtin_track_names();
+
+// The spec of a built-in track; empty points if the name is unknown.
+TrackSpec builtin_track_spec(const std::string& name);
+
+// Error (code invalid_argument, field "track") for unknown names.
+Result<Track> builtin_track(const std::string& name);
+
+}  // namespace rapid::solver
