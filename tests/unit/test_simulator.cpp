@@ -1,2 +1,420 @@
+// The closed-loop simulator with fake planners (fixed or scripted controls), so every expected
+// number is computed by hand: grid, finish interpolation, collisions, off-track, determinism.
 #include <doctest/doctest.h>
-TEST_CASE("placeholder") { CHECK(true); }
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <memory>
+#include <numbers>
+
+#include "rapid/solver/simulator.hpp"
+#include "rapid/solver/track.hpp"
+
+using namespace rapid::solver;
+
+namespace {
+
+// A straight open track along +x from x = 0 to x = length, half-widths w_left / w_right.
+std::shared_ptr<const Track> straight_track(double length, double w_left, double w_right,
+                                            std::optional<double> start_s = {}) {
+  TrackSpec spec;
+  spec.name = "straight";
+  const int n = 11;
+  for (int k = 0; k < n; ++k) {
+    spec.points.push_back(TrackPoint{length * k / (n - 1), 0.0, w_right, w_left});
+  }
+  spec.start_s = start_s;
+  auto track = Track::build(spec);
+  REQUIRE(track.ok());
+  return std::make_shared<const Track>(std::move(track).value());
+}
+
+// A closed circle of `radius`, counter-clockwise, start line at s = 0.
+std::shared_ptr<const Track> circle_track(double radius, double w) {
+  TrackSpec spec;
+  spec.name = "circle";
+  spec.closed = true;
+  const int n = 64;
+  for (int k = 0; k < n; ++k) {
+    const double a = 2 * std::numbers::pi * k / n;
+    spec.points.push_back(TrackPoint{radius * std::cos(a), radius * std::sin(a), w, w});
+  }
+  auto track = Track::build(spec);
+  REQUIRE(track.ok());
+  return std::make_shared<const Track>(std::move(track).value());
+}
+
+// Control of the ego as a function of the request (and the ego's state).
+using ControlLaw = std::function<Eigen::VectorXd(const PlanRequest&, int ego)>;
+
+// A planner that applies a control law and records every request it sees.
+class FakePlanner final : public Planner {
+ public:
+  FakePlanner(int ego, int n, ControlLaw law, std::shared_ptr<std::vector<PlanRequest>> log)
+      : ego_(ego), n_(n), law_(std::move(law)), log_(std::move(log)) {}
+  PlannerKind kind() const override { return PlannerKind::reactive; }
+  int ego() const override { return ego_; }
+  Result<PlanResult> plan(const PlanRequest& request) override {
+    if (log_) log_->push_back(request);
+    if (!request.states[ego_]) return make_error(ErrorCode::invalid_argument, "ego absent");
+    PlanResult result;
+    result.ego = ego_;
+    result.iterations = 3;
+    result.solve_ms = 1.0;
+    result.plans.resize(n_);
+    Trajectory own;
+    own.states.push_back(*request.states[ego_]);
+    own.controls.push_back(law_(request, ego_));
+    result.plans[ego_] = own;
+    return result;
+  }
+  void reset() override {
+    if (log_) log_->clear();
+  }
+
+ private:
+  int ego_, n_;
+  ControlLaw law_;
+  std::shared_ptr<std::vector<PlanRequest>> log_;
+};
+
+// A planner that always fails with an Error.
+class FailingPlanner final : public Planner {
+ public:
+  explicit FailingPlanner(int ego) : ego_(ego) {}
+  PlannerKind kind() const override { return PlannerKind::reactive; }
+  int ego() const override { return ego_; }
+  Result<PlanResult> plan(const PlanRequest&) override {
+    return make_error(ErrorCode::invalid_argument, "always fails");
+  }
+  void reset() override {}
+
+ private:
+  int ego_;
+};
+
+Eigen::VectorXd dubins_control(double a, double omega) {
+  Eigen::VectorXd u(2);
+  u << a, omega;
+  return u;
+}
+
+ControlLaw constant(double a, double omega) {
+  return [=](const PlanRequest&, int) { return dubins_control(a, omega); };
+}
+
+// Every agent gets the same law; requests of agent k are recorded in (*requests)[k].
+PlannerFactory fake_factory(
+    ControlLaw law, std::vector<std::shared_ptr<std::vector<PlanRequest>>>* requests = nullptr) {
+  return [law, requests](PlannerKind, const RaceSetup& setup,
+                         int ego) -> Result<std::unique_ptr<Planner>> {
+    std::shared_ptr<std::vector<PlanRequest>> log;
+    if (requests) {
+      if (static_cast<int>(requests->size()) <= ego) requests->resize(ego + 1);
+      (*requests)[ego] = std::make_shared<std::vector<PlanRequest>>();
+      log = (*requests)[ego];
+    }
+    return std::unique_ptr<Planner>(
+        new FakePlanner(ego, static_cast<int>(setup.agents.size()), law, log));
+  };
+}
+
+std::vector<SimAgent> dubins_agents(int n) {
+  std::vector<SimAgent> agents;
+  for (int k = 0; k < n; ++k) {
+    SimAgent a;
+    a.spec.id = "car" + std::to_string(k);
+    a.spec.model = ModelKind::dubins;
+    a.spec.limits = default_limits(ModelKind::dubins);
+    a.planner = PlannerKind::reactive;
+    agents.push_back(a);
+  }
+  return agents;
+}
+
+Eigen::VectorXd dubins_state(double x, double y, double v, double theta) {
+  Eigen::VectorXd s(4);
+  s << x, y, v, theta;
+  return s;
+}
+
+Simulator make_sim(std::shared_ptr<const Track> track, std::vector<SimAgent> agents, SimOptions sim,
+                   PlannerFactory factory, PlannerOptions options = {}) {
+  auto created = Simulator::create(std::move(track), std::move(agents), options, std::move(sim),
+                                   std::move(factory));
+  REQUIRE_MESSAGE(created.ok(), (created.ok() ? "" : created.error().message));
+  return std::move(created).value();
+}
+
+bool bitwise_equal(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  return a.size() == b.size() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+
+}  // namespace
+
+TEST_CASE("grid: agent 0 ahead, alternating lateral offsets, inside the track, along the tangent") {
+  auto track = straight_track(40, 1.5, 1.5, 8.0);
+  auto agents = dubins_agents(4);
+  std::vector<AgentSpec> specs;
+  for (const auto& a : agents) specs.push_back(a.spec);
+  GridOptions grid;  // defaults: gap 1.2, lateral 0.35, speed 1, front 0.5 m behind the start
+  auto states = grid_states(*track, specs, grid, 1);
+  REQUIRE(states.size() == 4);
+  for (int k = 0; k < 4; ++k) {
+    const TrackFrame f = track->locate(states[k](0), states[k](1));
+    CHECK(f.s == doctest::Approx(8.0 - 0.5 - 1.2 * k).epsilon(1e-9));
+    CHECK(f.e == doctest::Approx(k % 2 == 0 ? 0.35 : -0.35).epsilon(1e-9));
+    CHECK(std::abs(f.e) < f.w_left - agents[k].spec.limits.radius);
+    CHECK(states[k](2) == 1.0);
+    CHECK(states[k](3) == doctest::Approx(track->heading(f.s)));
+    if (k > 0) CHECK(track->locate(states[k - 1](0), states[k - 1](1)).s > f.s);
+  }
+
+  SUBCASE("jitter moves the slots, is seeded, and stays within its bound") {
+    grid.jitter = 0.1;
+    auto a = grid_states(*track, specs, grid, 5);
+    auto b = grid_states(*track, specs, grid, 5);
+    auto c = grid_states(*track, specs, grid, 6);
+    bool differs = false;
+    for (int k = 0; k < 4; ++k) {
+      CHECK(bitwise_equal(a[k], b[k]));
+      differs = differs || !bitwise_equal(a[k], c[k]);
+      const TrackFrame f = track->locate(a[k](0), a[k](1));
+      CHECK(std::abs(f.s - (8.0 - 0.5 - 1.2 * k)) <= 0.1 + 1e-9);
+      CHECK(std::abs(f.e - (k % 2 == 0 ? 0.35 : -0.35)) <= 0.1 + 1e-9);
+    }
+    CHECK(differs);
+  }
+
+  SUBCASE("quadrotor slots hover at the grid altitude facing along the track") {
+    AgentSpec quad{"q", ModelKind::quadrotor, default_limits(ModelKind::quadrotor)};
+    auto q = grid_states(*track, {quad}, grid, 1);
+    REQUIRE(q[0].size() == 6);
+    CHECK(q[0](2) == kGridAltitude);
+    CHECK(q[0](3) == 0.0);
+    CHECK(q[0](4) == 0.0);
+    CHECK(q[0](5) == doctest::Approx(track->heading(7.5)));
+  }
+}
+
+TEST_CASE("grid on a closed track: slots behind the start line have s just below start_s") {
+  auto track = circle_track(10, 1.5);
+  SimOptions sim;
+  sim.max_steps = 1;
+  sim.grid.speed = 0;
+  Simulator s = make_sim(track, dubins_agents(3), sim, fake_factory(constant(0, 0)));
+  SimResult r = s.run();
+  for (int k = 0; k < 3; ++k) {
+    CHECK(r.agents[k].final_progress == doctest::Approx(-0.5 - 1.2 * k).epsilon(1e-6));
+  }
+  CHECK(r.order == std::vector<int>{0, 1, 2});
+}
+
+TEST_CASE("finish time is the exact crossing for constant speed; finished agents leave the race") {
+  // Start line at 3 m (open default), finish at the last point, 30 m.
+  auto track = straight_track(30, 1.5, 1.5);
+  REQUIRE(track->finish_s() == doctest::Approx(30.0));
+  SimOptions sim;
+  sim.grid.speed = 2.0;
+  sim.grid.gap = 1.3;  // crossing times fall between steps: the interpolation matters
+  std::vector<std::shared_ptr<std::vector<PlanRequest>>> requests;
+  PlannerOptions options;  // dt = 0.1
+  Simulator s =
+      make_sim(track, dubins_agents(2), sim, fake_factory(constant(0, 0), &requests), options);
+  SimResult r = s.run();
+
+  const double finish = track->finish_s();
+  for (int k = 0; k < 2; ++k) {
+    const double s0 = track->start_s() - 0.5 - 1.3 * k;
+    const double expected = (finish - s0) / 2.0;
+    REQUIRE(r.agents[k].finished);
+    CHECK(*r.agents[k].finish_time == doctest::Approx(expected).epsilon(1e-9));
+  }
+  REQUIRE(r.winner.has_value());
+  CHECK(*r.winner == 0);
+  CHECK(r.order == std::vector<int>{0, 1});
+  CHECK_FALSE(r.stalled);
+  CHECK(r.collisions.empty());
+  // The last agent crosses during the step that starts before its finish time.
+  CHECK(r.steps == static_cast<int>(std::ceil(*r.agents[1].finish_time / options.dt)));
+  CHECK(r.log.size() == static_cast<std::size_t>(r.steps + 1));
+
+  // Agent 0 plans only while racing; afterwards agent 1's requests list it as absent.
+  const double t0 = *r.agents[0].finish_time;
+  REQUIRE(requests.size() == 2);
+  for (const PlanRequest& q : *requests[0]) CHECK(q.stamp < t0);
+  int absent = 0;
+  for (const PlanRequest& q : *requests[1]) {
+    REQUIRE(q.states.size() == 2);
+    CHECK(q.states[1].has_value());
+    if (q.stamp > t0) {
+      CHECK_FALSE(q.states[0].has_value());
+      ++absent;
+    } else {
+      CHECK(q.states[0].has_value());
+    }
+  }
+  CHECK(absent > 0);
+
+  // The held agent's state stays where it crossed; the log's controls mark it as finished.
+  const SimStep& last = r.log.back();
+  const std::size_t after = static_cast<std::size_t>(std::ceil(t0 / options.dt)) + 1;
+  REQUIRE(after < r.log.size());
+  CHECK(bitwise_equal(r.log[after].states[0], last.states[0]));
+  CHECK_FALSE(r.log[after].controls[0].has_value());
+  CHECK(std::isnan(r.log[after].solve_ms[0]));
+  CHECK(r.log[after].iterations[0] == -1);
+  CHECK(r.log[0].iterations[0] == 3);
+  CHECK(r.agents[0].solve_ms.count == static_cast<int>(requests[0]->size()));
+  CHECK(r.agents[0].solve_ms.median == 1.0);
+  CHECK(r.agents[0].fallbacks == 0);
+  CHECK(r.agents[0].clamped_controls == 0);
+}
+
+TEST_CASE("collisions: one event per pair and step below d_min, with whom") {
+  auto track = straight_track(40, 2, 2);
+  SimOptions sim;
+  sim.max_steps = 8;
+  // Agents 0 and 1 drive head-on across the track at 1 m/s each: the gap closes 0.2 m per step,
+  // 1.0, 0.8, 0.6, 0.4, 0.2, 0.0, 0.2, 0.4, 0.6 at steps 0..8: below d_min = 0.3 at steps 4, 5, 6.
+  // Agent 2 is far away.
+  sim.initial_states = std::vector<Eigen::VectorXd>{dubins_state(10, 0.5, 1, -std::numbers::pi / 2),
+                                                    dubins_state(10, -0.5, 1, std::numbers::pi / 2),
+                                                    dubins_state(20, 0, 0, 0)};
+  Simulator s = make_sim(track, dubins_agents(3), sim, fake_factory(constant(0, 0)));
+  SimResult r = s.run();
+  REQUIRE(r.collisions.size() == 3);
+  for (int k = 0; k < 3; ++k) {
+    const CollisionEvent& c = r.collisions[k];
+    CHECK(c.step == 4 + k);
+    CHECK(c.time == doctest::Approx(0.1 * (4 + k)));
+    CHECK(c.a == 0);
+    CHECK(c.b == 1);
+    CHECK(c.distance < 0.3);
+    CHECK(c.where.x() == doctest::Approx(10));
+  }
+  CHECK(r.agents[0].collisions == 3);
+  CHECK(r.agents[1].collisions == 3);
+  CHECK(r.agents[2].collisions == 0);
+  CHECK(r.agents[0].collided_with == std::vector<int>{1});
+  CHECK(r.agents[1].collided_with == std::vector<int>{0});
+  CHECK(r.agents[2].collided_with.empty());
+  // Nobody reaches the finish within max_steps.
+  CHECK(r.stalled);
+  CHECK(r.steps == 8);
+  CHECK_FALSE(r.winner.has_value());
+  for (const auto& a : r.agents) CHECK_FALSE(a.finished);
+}
+
+TEST_CASE("off-track steps are counted against each side's own half-width") {
+  // Left half-width 1 m, right 3 m, radius 0.15: off on the left beyond e = 0.85.
+  auto track = straight_track(40, 1, 3);
+  SimOptions sim;
+  sim.max_steps = 12;
+  // Agent 0 drives left at 1 m/s from the centreline: e = 0.1 k at step k, off for k = 9..12.
+  // Agent 1 drives right as far: e = -1.2 at most, inside the 3 m right half-width.
+  sim.initial_states = std::vector<Eigen::VectorXd>{dubins_state(10, 0, 1, std::numbers::pi / 2),
+                                                    dubins_state(20, 0, 1, -std::numbers::pi / 2)};
+  Simulator s = make_sim(track, dubins_agents(2), sim, fake_factory(constant(0, 0)));
+  SimResult r = s.run();
+  CHECK(r.agents[0].offtrack_steps == 4);
+  CHECK(r.agents[1].offtrack_steps == 0);
+}
+
+TEST_CASE("a failing planner brakes, counts as a failed plan and a fallback; clamping is counted") {
+  auto track = straight_track(40, 1.5, 1.5);
+  SimOptions sim;
+  sim.max_steps = 5;
+  sim.grid.speed = 1.0;
+  auto factory = [](PlannerKind, const RaceSetup& setup,
+                    int ego) -> Result<std::unique_ptr<Planner>> {
+    if (ego == 0) return std::unique_ptr<Planner>(new FailingPlanner(ego));
+    // Agent 1 asks for far more acceleration than a_max = 2: clamped every step.
+    return std::unique_ptr<Planner>(new FakePlanner(ego, 2, constant(100, 0), nullptr));
+  };
+  Simulator s = make_sim(track, dubins_agents(2), sim, factory);
+  SimResult r = s.run();
+  CHECK(r.agents[0].failed_plans == 5);
+  CHECK(r.agents[0].fallbacks == 5);
+  CHECK(r.agents[0].solve_ms.count == 0);
+  CHECK(r.log[0].plan_status[0] == "error");
+  // Braking at a_min = -4 m/s^2 from 1 m/s stops in 0.25 s and never reverses.
+  CHECK((*r.log[0].controls[0])(0) == doctest::Approx(-4.0));
+  CHECK(r.log.back().states[0](2) == doctest::Approx(0.0));
+  CHECK(r.agents[1].clamped_controls == 5);
+  CHECK((*r.log[0].controls[1])(0) == doctest::Approx(2.0));
+  CHECK(r.agents[1].failed_plans == 0);
+}
+
+TEST_CASE("bad input is an Error, not a crash") {
+  auto track = straight_track(40, 1.5, 1.5);
+  SimOptions sim;
+  PlannerOptions bad;
+  bad.horizon = 0;
+  auto r1 = Simulator::create(track, dubins_agents(2), bad, sim, fake_factory(constant(0, 0)));
+  REQUIRE_FALSE(r1.ok());
+  CHECK(r1.error().field == "horizon");
+
+  auto agents = dubins_agents(2);
+  agents[1].spec.limits.v_max = -1;
+  auto r2 = Simulator::create(track, agents, {}, sim, fake_factory(constant(0, 0)));
+  REQUIRE_FALSE(r2.ok());
+  CHECK(r2.error().field == "agents[1].v_max");
+
+  sim.initial_states = std::vector<Eigen::VectorXd>{dubins_state(1, 0, 0, 0)};
+  auto r3 = Simulator::create(track, dubins_agents(2), {}, sim, fake_factory(constant(0, 0)));
+  REQUIRE_FALSE(r3.ok());
+  CHECK(r3.error().field == "initial_states");
+
+  auto r4 =
+      Simulator::create(nullptr, dubins_agents(2), {}, SimOptions{}, fake_factory(constant(0, 0)));
+  CHECK_FALSE(r4.ok());
+}
+
+TEST_CASE("deterministic: the same seed gives bitwise the same race") {
+  auto track = circle_track(8, 1.5);
+  // A steering law toward the centreline, so the agents go round and interact.
+  ControlLaw steer = [track](const PlanRequest& q, int ego) {
+    const Eigen::VectorXd& x = *q.states[ego];
+    const TrackFrame f = track->locate(x(0), x(1));
+    double dtheta = std::remainder(track->heading(f.s) - x(3), 2 * std::numbers::pi);
+    const double omega = 2.0 * dtheta - 1.5 * f.e;
+    const double a = 2.0 - 0.5 * ego - 0.3 * x(2);
+    return dubins_control(a, omega);
+  };
+  SimOptions sim;
+  sim.max_steps = 150;
+  sim.seed = 11;
+  sim.grid.jitter = 0.2;
+  auto run_once = [&](std::uint64_t seed) {
+    SimOptions o = sim;
+    o.seed = seed;
+    Simulator s = make_sim(track, dubins_agents(3), o, fake_factory(steer));
+    return s.run();
+  };
+  SimResult a = run_once(11), b = run_once(11), c = run_once(12);
+  REQUIRE(a.log.size() == b.log.size());
+  for (std::size_t k = 0; k < a.log.size(); ++k) {
+    for (int i = 0; i < 3; ++i) {
+      CHECK(bitwise_equal(a.log[k].states[i], b.log[k].states[i]));
+      CHECK(a.log[k].controls[i].has_value() == b.log[k].controls[i].has_value());
+      if (a.log[k].controls[i] && b.log[k].controls[i]) {
+        CHECK(bitwise_equal(*a.log[k].controls[i], *b.log[k].controls[i]));
+      }
+    }
+  }
+  CHECK(a.collisions.size() == b.collisions.size());
+  CHECK(a.order == b.order);
+  CHECK(a.steps == b.steps);
+  CHECK_FALSE(bitwise_equal(a.log[0].states[0], c.log[0].states[0]));
+
+  // run() again on the same simulator starts over from the same grid.
+  Simulator s = make_sim(track, dubins_agents(3), sim, fake_factory(steer));
+  SimResult r1 = s.run(), r2 = s.run();
+  REQUIRE(r1.log.size() == r2.log.size());
+  CHECK(bitwise_equal(r1.log.back().states[2], r2.log.back().states[2]));
+  // The circle's finish is one lap (8 * 2 pi m) after the start: everyone gets round.
+  CHECK(a.agents[0].final_progress > 0);
+}
