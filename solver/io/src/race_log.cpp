@@ -1,1 +1,163 @@
-// placeholder: being written
+#include "rapid/io/race_log.hpp"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+namespace rapid::io {
+
+namespace {
+
+using nlohmann::json;
+using solver::SimResult;
+using solver::Simulator;
+
+json number_or_null(double v) {
+  return std::isfinite(v) ? json(v) : json(nullptr);
+}
+
+json vector_json(const Eigen::VectorXd& v) {
+  json out = json::array();
+  for (Eigen::Index k = 0; k < v.size(); ++k) out.push_back(number_or_null(v(k)));
+  return out;
+}
+
+json summary_json(const solver::Summary& s) {
+  return json{{"count", s.count}, {"mean", s.mean}, {"std", s.std}, {"median", s.median},
+              {"p90", s.p90},     {"max", s.max},   {"min", s.min}};
+}
+
+json trajectory_json(const solver::Trajectory& t) {
+  json states = json::array(), controls = json::array();
+  for (const auto& x : t.states) states.push_back(vector_json(x));
+  for (const auto& u : t.controls) controls.push_back(vector_json(u));
+  return json{{"states", states}, {"controls", controls}};
+}
+
+json track_json(const solver::Track& track, const std::string& label) {
+  return json{{"name", track.name()},       {"source", label.empty() ? track.name() : label},
+              {"closed", track.closed()},   {"length", track.length()},
+              {"start_s", track.start_s()}, {"finish_s", track.finish_s()},
+              {"laps", track.laps()}};
+}
+
+json options_json(const solver::PlannerOptions& o) {
+  return json{{"horizon", o.horizon},
+              {"dt", o.dt},
+              {"d_min", o.d_min},
+              {"alpha_active", o.alpha_active},
+              {"alpha_inactive", o.alpha_inactive},
+              {"active_threshold_m2", o.active_threshold_m2},
+              {"deadline_ms", o.deadline_ms},
+              {"max_iterations", o.max_iterations},
+              {"tolerance", o.tolerance},
+              {"warm_start", o.warm_start}};
+}
+
+json grid_json(const solver::SimOptions& s) {
+  const solver::GridOptions& g = s.grid;
+  return json{{"explicit_states", s.initial_states.has_value()},
+              {"gap", g.gap},
+              {"lateral", g.lateral},
+              {"speed", g.speed},
+              {"front_s", g.front_s ? json(*g.front_s) : json(nullptr)},
+              {"jitter", g.jitter}};
+}
+
+json step_json(int index, const solver::SimStep& step) {
+  json states = json::array(), controls = json::array(), solve_ms = json::array(),
+       status = json::array(), iterations = json::array();
+  for (const auto& x : step.states) states.push_back(vector_json(x));
+  for (const auto& u : step.controls) controls.push_back(u ? vector_json(*u) : json(nullptr));
+  for (double ms : step.solve_ms) solve_ms.push_back(number_or_null(ms));
+  for (const auto& s : step.plan_status) status.push_back(s);
+  for (int it : step.iterations) iterations.push_back(it >= 0 ? json(it) : json(nullptr));
+  json out{{"step", index},           {"time", step.time},    {"states", states},
+           {"controls", controls},    {"solve_ms", solve_ms}, {"status", status},
+           {"iterations", iterations}};
+  bool any_plan = false;
+  json plans = json::array();
+  for (const auto& p : step.ego_plans) {
+    any_plan = any_plan || p.has_value();
+    plans.push_back(p ? trajectory_json(*p) : json(nullptr));
+  }
+  if (any_plan) out["plans"] = plans;
+  return out;
+}
+
+}  // namespace
+
+std::string race_json(const Simulator& sim, const SimResult& result,
+                      const RaceJsonOptions& options) {
+  const int n = static_cast<int>(result.agents.size());
+  json agents = json::array(), finished = json::array(), finish_time = json::array(),
+       offtrack = json::array(), fallbacks = json::array(), solve_ms = json::array(),
+       progress = json::array();
+  for (int i = 0; i < n; ++i) {
+    const solver::AgentReport& r = result.agents[i];
+    const solver::AgentSpec& spec = sim.agents()[i].spec;
+    const json ft = r.finish_time ? json(*r.finish_time) : json(nullptr);
+    agents.push_back(json{{"index", i},
+                          {"id", r.id},
+                          {"planner", r.planner},
+                          {"model", solver::to_string(spec.model)},
+                          {"v_max", spec.limits.v_max},
+                          {"radius", spec.limits.radius},
+                          {"initial_state", vector_json(sim.initial_states()[i])},
+                          {"finished", r.finished},
+                          {"finish_time", ft},
+                          {"collisions", r.collisions},
+                          {"collided_with", r.collided_with},
+                          {"offtrack_steps", r.offtrack_steps},
+                          {"fallbacks", r.fallbacks},
+                          {"failed_plans", r.failed_plans},
+                          {"clamped_controls", r.clamped_controls},
+                          {"solve_ms", summary_json(r.solve_ms)},
+                          {"final_progress", r.final_progress}});
+    finished.push_back(r.finished);
+    finish_time.push_back(ft);
+    offtrack.push_back(r.offtrack_steps);
+    fallbacks.push_back(r.fallbacks);
+    solve_ms.push_back(summary_json(r.solve_ms));
+    progress.push_back(r.final_progress);
+  }
+  json events = json::array();
+  for (const auto& c : result.collisions) {
+    events.push_back(json{{"step", c.step},
+                          {"time", c.time},
+                          {"a", c.a},
+                          {"b", c.b},
+                          {"distance", c.distance},
+                          {"x", c.where.x()},
+                          {"y", c.where.y()}});
+  }
+
+  json out{{"schema", kRaceLogSchema},
+           {"track", track_json(sim.track(), options.track_label)},
+           {"seed", sim.sim_options().seed},
+           {"max_steps", sim.sim_options().max_steps},
+           {"options", options_json(sim.options())},
+           {"grid", grid_json(sim.sim_options())},
+           {"agents", agents},
+           {"winner", result.winner ? json(*result.winner) : json(nullptr)},
+           {"order", result.order},
+           {"finished", finished},
+           {"finish_time", finish_time},
+           {"collisions", static_cast<int>(result.collisions.size())},
+           {"collision_events", events},
+           {"offtrack_steps", offtrack},
+           {"fallbacks", fallbacks},
+           {"solve_ms", solve_ms},
+           {"final_progress", progress},
+           {"steps", result.steps},
+           {"stalled", result.stalled}};
+  if (options.include_log) {
+    json log = json::array();
+    for (std::size_t k = 0; k < result.log.size(); ++k) {
+      log.push_back(step_json(static_cast<int>(k), result.log[k]));
+    }
+    out["log"] = std::move(log);
+  }
+  return out.dump(options.indent) + "\n";
+}
+
+}  // namespace rapid::io
