@@ -125,16 +125,20 @@ struct Track::Impl {
     for (int it = 0; it < 60; ++it) {
       double gp;
       const double g = g_of(s, &gp);
+      if (g == 0) {
+        s_out = s;
+        return true;
+      }
       if (bracket) (g < 0 ? a : b) = s;
       double next = s - g / gp;
       if (bracket) {
-        if (!(gp > 0) || !(next > a && next < b)) next = 0.5 * (a + b);
+        if (!(gp > 0) || !(next >= a && next <= b)) next = 0.5 * (a + b);
       } else if (!(gp > 0) || !std::isfinite(next)) {
         s_out = s;
         return false;
       }
       const double tol = 1e-13 * (1.0 + std::abs(s));
-      if (std::abs(next - s) <= tol || g == 0) {
+      if (std::abs(next - s) <= tol) {
         s_out = next;
         return true;
       }
@@ -177,6 +181,9 @@ struct Track::Impl {
     f.w_right = w[0];
     f.dwr_ds = w[1];
     f.d2wr_ds2 = w[2];
+    // Three half-widths off the centerline is no longer "near the track": the local minimum found
+    // may belong to another part of it, so callers should not trust this frame.
+    if (std::abs(f.e) > 3.0 * (f.e > 0 ? f.w_left : f.w_right)) converged = false;
     f.converged = converged;
     return f;
   }
