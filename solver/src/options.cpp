@@ -1,1 +1,35 @@
-// placeholder: being written
+#include "rapid/solver/options.hpp"
+
+#include <cmath>
+#include <string>
+
+namespace rapid::solver {
+
+std::vector<Error> PlannerOptions::validate() const {
+  std::vector<Error> errors;
+  auto check = [&](bool ok, const char* field, const char* what) {
+    if (!ok) {
+      errors.push_back(make_error(ErrorCode::out_of_range, std::string(field) + " " + what, field));
+    }
+  };
+  auto finite = [](double v) { return std::isfinite(v); };
+  check(horizon >= 2 && horizon <= 50, "horizon", "must be in [2, 50] steps");
+  check(finite(dt) && dt >= 0.005 && dt <= 1.0, "dt", "must be in [0.005, 1] s");
+  check(finite(d_min) && d_min > 0 && d_min <= 10, "d_min", "must be in (0, 10] m");
+  check(finite(alpha_active) && alpha_active >= 0 && alpha_active <= 100, "alpha_active",
+        "must be in [0, 100] 1/m");
+  check(finite(alpha_inactive) && alpha_inactive >= 0 && alpha_inactive <= 100, "alpha_inactive",
+        "must be in [0, 100] 1/m");
+  check(finite(active_threshold_m2) && active_threshold_m2 >= 0 && active_threshold_m2 <= 1e6,
+        "active_threshold_m2", "must be in [0, 1e6] m^2");
+  check(finite(deadline_ms) && deadline_ms >= 0 && deadline_ms <= 60000, "deadline_ms",
+        "must be in [0, 60000] ms (0: no deadline)");
+  check(max_iterations >= 1 && max_iterations <= 10000, "max_iterations", "must be in [1, 10000]");
+  check(finite(tolerance) && tolerance >= 1e-12 && tolerance <= 1e-1, "tolerance",
+        "must be in [1e-12, 0.1]");
+  check(finite(collision_prune_margin) && collision_prune_margin >= 0, "collision_prune_margin",
+        "must be >= 0 m");
+  return errors;
+}
+
+}  // namespace rapid::solver

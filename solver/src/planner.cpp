@@ -1,1 +1,354 @@
-// placeholder: being written
+#include "rapid/solver/planner.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "planner_base.hpp"
+
+namespace rapid::solver {
+
+const char* to_string(PlannerKind kind) {
+  switch (kind) {
+    case PlannerKind::rapid:
+      return "rapid";
+    case PlannerKind::reactive:
+      return "reactive";
+    case PlannerKind::seibr:
+      return "seibr";
+  }
+  return "unknown";
+}
+
+bool parse_planner_kind(const std::string& text, PlannerKind* out) {
+  for (PlannerKind k : {PlannerKind::rapid, PlannerKind::reactive, PlannerKind::seibr}) {
+    if (text == to_string(k)) {
+      *out = k;
+      return true;
+    }
+  }
+  return false;
+}
+
+const char* to_string(PlanStatus status) {
+  switch (status) {
+    case PlanStatus::solved:
+      return "solved";
+    case PlanStatus::fallback_iterate:
+      return "fallback_iterate";
+    case PlanStatus::fallback_shifted:
+      return "fallback_shifted";
+    case PlanStatus::fallback_brake:
+      return "fallback_brake";
+  }
+  return "unknown";
+}
+
+const char* to_string(FallbackReason reason) {
+  switch (reason) {
+    case FallbackReason::none:
+      return "none";
+    case FallbackReason::time_limit:
+      return "time_limit";
+    case FallbackReason::iteration_limit:
+      return "iteration_limit";
+    case FallbackReason::infeasible:
+      return "infeasible";
+    case FallbackReason::solver_error:
+      return "solver_error";
+    case FallbackReason::infeasible_start:
+      return "infeasible_start";
+  }
+  return "unknown";
+}
+
+std::vector<Error> RaceSetup::validate() const {
+  std::vector<Error> errors = options.validate();
+  if (!track)
+    errors.push_back(make_error(ErrorCode::invalid_argument, "track is missing", "track"));
+  if (agents.empty() || agents.size() > 32) {
+    errors.push_back(
+        make_error(ErrorCode::out_of_range, "agents must list 1 to 32 agents", "agents"));
+  }
+  for (size_t i = 0; i < agents.size(); ++i) {
+    const std::string prefix = "agents[" + std::to_string(i) + "].";
+    auto e = rapid::solver::validate(agents[i], prefix);
+    errors.insert(errors.end(), e.begin(), e.end());
+    for (size_t j = 0; j < i; ++j) {
+      if (agents[j].id == agents[i].id) {
+        errors.push_back(make_error(ErrorCode::invalid_argument,
+                                    "duplicate agent id '" + agents[i].id + "'", prefix + "id"));
+      }
+    }
+  }
+  return errors;
+}
+
+namespace detail {
+
+PlannerBase::PlannerBase(PlannerKind kind, const RaceSetup& setup, int ego)
+    : kind_(kind), setup_(setup), ego_(ego) {
+  for (const auto& a : setup_.agents) models_.push_back(make_dynamics(a.model));
+  s_.assign(setup_.agents.size(), std::nullopt);
+  last_s_ = s_;
+}
+
+void PlannerBase::reset() {
+  warm_.reset();
+  last_plan_.reset();
+  previous_request_.reset();
+  std::fill(last_s_.begin(), last_s_.end(), std::nullopt);
+}
+
+Status PlannerBase::validate_request(const PlanRequest& r) const {
+  const size_t n = setup_.agents.size();
+  if (r.states.size() != n) {
+    return make_error(ErrorCode::invalid_argument,
+                      "states has " + std::to_string(r.states.size()) + " entries; the race has " +
+                          std::to_string(n) + " agents",
+                      "states");
+  }
+  if (!std::isfinite(r.stamp)) {
+    return make_error(ErrorCode::invalid_argument, "stamp is not a finite number", "stamp");
+  }
+  if (!r.states[ego_]) {
+    return make_error(ErrorCode::invalid_argument,
+                      "the ego '" + setup_.agents[ego_].id + "' has no state",
+                      "states[" + std::to_string(ego_) + "]");
+  }
+  for (size_t i = 0; i < n; ++i) {
+    if (!r.states[i]) continue;
+    const std::string field = "states[" + std::to_string(i) + "]";
+    Status s = validate_state(*models_[i], r.states[i]->data(), r.states[i]->size(), field);
+    if (!s) return s;
+  }
+  if (r.deadline_ms && (!std::isfinite(*r.deadline_ms) || *r.deadline_ms < 0)) {
+    return make_error(ErrorCode::out_of_range, "deadline_ms must be >= 0", "deadline_ms");
+  }
+  if (r.max_iterations && *r.max_iterations < 1) {
+    return make_error(ErrorCode::out_of_range, "max_iterations must be >= 1", "max_iterations");
+  }
+  return Ok{};
+}
+
+void PlannerBase::update_progress(const PlanRequest& r) {
+  const Track& track = *setup_.track;
+  for (size_t i = 0; i < r.states.size(); ++i) {
+    if (!r.states[i]) {
+      s_[i].reset();
+      continue;
+    }
+    const Eigen::VectorXd& x = *r.states[i];
+    std::optional<double> s;
+    if (last_s_[i]) {
+      const TrackFrame fr = track.project(x[0], x[1], *last_s_[i]);
+      const double off = (Eigen::Vector2d(x[0], x[1]) - track.position(fr.s)).norm();
+      const double w = std::max(fr.w_left, fr.w_right);
+      if (fr.converged && off <= 2 * w + 1.0) s = fr.s;
+    }
+    if (!s) {
+      double g = track.locate(x[0], x[1]).s;
+      // First sighting on a closed track: the representative within half a lap of the start
+      // line, so a grid just behind the line starts slightly below start_s.
+      if (track.closed()) {
+        const double L = track.length();
+        g -= std::floor((g - track.start_s() + L / 2) / L) * L;
+      }
+      s = g;
+    }
+    s_[i] = s;
+  }
+}
+
+OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0) const {
+  OcpAgent a;
+  a.id = i;
+  a.model = models_[i].get();
+  a.limits = setup_.agents[i].limits;
+  a.x0 = x0;
+  a.s_hint.assign(setup_.options.horizon + 1, s_[i].value_or(0.0));
+  return a;
+}
+
+std::vector<Eigen::Vector2d> PlannerBase::predict(int j, const PlanRequest& r) const {
+  const Eigen::VectorXd& x = *r.states[j];
+  const Eigen::Vector2d p(x[0], x[1]);
+  Eigen::Vector2d v = Eigen::Vector2d::Zero();
+  bool have = false;
+  if (previous_request_ && previous_request_->states.size() == r.states.size() &&
+      previous_request_->states[j]) {
+    const double dt = r.stamp - previous_request_->stamp;
+    // Finite differences only over a plausible interval (0 < dt <= 5 steps).
+    if (dt > 1e-6 && dt <= 5 * setup_.options.dt) {
+      const Eigen::VectorXd& xp = *previous_request_->states[j];
+      v = (p - Eigen::Vector2d(xp[0], xp[1])) / dt;
+      have = true;
+    }
+  }
+  if (!have && models_[j]->kind() == ModelKind::dubins) {
+    v = x[2] * Eigen::Vector2d(std::cos(x[3]), std::sin(x[3]));
+  }
+  return constant_velocity(p, v, setup_.options.horizon, setup_.options.dt);
+}
+
+bool PlannerBase::may_meet(int i, int j, const PlanRequest& r) const {
+  const auto& o = setup_.options;
+  const Eigen::VectorXd& a = *r.states[i];
+  const Eigen::VectorXd& b = *r.states[j];
+  const double reach = o.horizon * o.dt;
+  auto speed_bound = [&](int k, const Eigen::VectorXd& x) {
+    const double v = models_[k]->state_speed(x.data());
+    return std::max(setup_.agents[k].limits.v_max, v);
+  };
+  const double d = std::hypot(a[0] - b[0], a[1] - b[1]);
+  return d <= o.d_min + reach * (speed_bound(i, a) + speed_bound(j, b)) + o.collision_prune_margin;
+}
+
+void PlannerBase::set_hints(OcpProblem& problem, const OcpSolution& start) const {
+  const Track& track = *setup_.track;
+  for (auto& a : problem.agents) {
+    const OcpSolution::AgentPart* part = start.find(a.id);
+    double s = a.s_hint[0];
+    for (int t = 1; t <= problem.T; ++t) {
+      if (part != nullptr) s = track.project(part->x[t][0], part->x[t][1], s).s;
+      a.s_hint[t] = s;
+    }
+  }
+}
+
+Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (Status s = validate_request(request); !s) return s.error();
+  update_progress(request);
+  const PlannerOptions& opt = setup_.options;
+  const Track& track = *setup_.track;
+
+  Built built = build(request);
+  OcpProblem& problem = built.problem;
+  problem.track = &track;
+  const bool warm = opt.warm_start && warm_.has_value();
+  OcpSolution start = shift_solution(warm ? *warm_ : OcpSolution{}, problem);
+  set_hints(problem, start);
+
+  Ipopt::SmartPtr<OcpTnlp> tnlp = new OcpTnlp(problem);
+  tnlp->set_start(start);
+  SolveSettings settings;
+  settings.warm = warm && start.has_duals;
+  settings.max_iterations = request.max_iterations.value_or(opt.max_iterations);
+  settings.tolerance = opt.tolerance;
+  const double deadline_ms = request.deadline_ms.value_or(opt.deadline_ms);
+  if (deadline_ms > 0) {
+    settings.deadline = t0 + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000));
+  }
+  const SolveReport report = runner_.solve(tnlp, settings);
+
+  PlanResult result;
+  result.ego = ego_;
+  result.solver_status = report.status;
+  result.iterations = report.iterations;
+  result.constraint_violation = report.constraint_violation;
+  result.plans.assign(setup_.agents.size(), std::nullopt);
+  result.progress.assign(setup_.agents.size(), std::nullopt);
+  for (size_t i = 0; i < setup_.agents.size(); ++i) {
+    if (!s_[i]) continue;
+    const Eigen::VectorXd& x = *request.states[i];
+    Progress p;
+    p.s = *s_[i];
+    p.lap =
+        track.closed() ? static_cast<int>(std::floor((p.s - track.start_s()) / track.length())) : 0;
+    p.e = track.project(x[0], x[1], p.s).e;
+    result.progress[i] = p;
+  }
+
+  const Eigen::VectorXd& x_ego = *request.states[ego_];
+  const AgentLimits& lim = setup_.agents[ego_].limits;
+  const Dynamics& model = *models_[ego_];
+  auto to_traj = [](const OcpSolution::AgentPart& part) { return Trajectory{part.x, part.u}; };
+
+  bool usable = false;
+  if (tnlp->finalized()) {
+    const OcpSolution& sol = tnlp->solution();
+    if (report.ok()) {
+      result.status = PlanStatus::solved;
+      usable = true;
+    } else {
+      std::vector<double> x(tnlp->num_variables()), zl(x.size()), zu(x.size()),
+          lam(tnlp->num_constraints());
+      tnlp->pack(sol, x.data(), zl.data(), zu.data(), lam.data());
+      if (tnlp->violation(x.data()) <= 1e-6) {
+        result.status = PlanStatus::fallback_iterate;
+        usable = true;
+      }
+    }
+    if (usable) {
+      for (const auto& part : sol.agents) result.plans[part.id] = to_traj(part);
+      warm_ = sol;
+    }
+  }
+  if (!usable) {
+    warm_.reset();  // a failed iterate is a poor start: the next solve is cold
+    const double s0 = s_[ego_].value_or(0.0);
+    std::optional<Trajectory> plan;
+    if (last_plan_ && static_cast<int>(last_plan_->controls.size()) == opt.horizon) {
+      Trajectory shifted = shifted_plan(track, model, lim, *last_plan_, x_ego, s0, opt.dt);
+      if (trajectory_violation(track, model, lim, shifted, s0, opt.dt, built.predicted,
+                               opt.d_min) <= 1e-9) {
+        plan = std::move(shifted);
+        result.status = PlanStatus::fallback_shifted;
+      }
+    }
+    if (!plan) {
+      plan = brake_plan(track, model, lim, x_ego, s0, opt.horizon, opt.dt);
+      result.status = PlanStatus::fallback_brake;
+    }
+    result.plans[ego_] = std::move(*plan);
+  }
+  result.fallback = result.status != PlanStatus::solved;
+  if (result.fallback) {
+    switch (report.outcome) {
+      case SolveOutcome::time_limit:
+        result.reason = FallbackReason::time_limit;
+        break;
+      case SolveOutcome::iteration_limit:
+        result.reason = FallbackReason::iteration_limit;
+        break;
+      case SolveOutcome::infeasible:
+        result.reason = FallbackReason::infeasible;
+        break;
+      default:
+        result.reason = FallbackReason::solver_error;
+    }
+    // A snapshot that already violates a constraint the plan cannot repair explains the failure.
+    std::vector<std::vector<Eigen::Vector2d>> now;
+    for (const auto& o : built.predicted) now.push_back({o[0]});
+    const TrackFrame fr = track.project(x_ego[0], x_ego[1], s_[ego_].value_or(0.0));
+    bool bad_start = fr.w_left - fr.e < lim.radius || fr.w_right + fr.e < lim.radius;
+    for (const auto& o : now)
+      bad_start |= (Eigen::Vector2d(x_ego[0], x_ego[1]) - o[0]).norm() < opt.d_min;
+    if (bad_start && result.status != PlanStatus::fallback_iterate)
+      result.reason = FallbackReason::infeasible_start;
+  }
+  result.alpha = built.alpha;
+  // The returned plan is checked against what the planner assumed of the others: the joint plan's
+  // trajectories when it planned them, the constant-velocity predictions otherwise.
+  std::vector<std::vector<Eigen::Vector2d>> assumed;
+  for (size_t i = 0; i < result.plans.size(); ++i) {
+    if (static_cast<int>(i) == ego_ || !result.plans[i]) continue;
+    std::vector<Eigen::Vector2d> p;
+    for (const auto& x : result.plans[i]->states) p.emplace_back(x[0], x[1]);
+    assumed.push_back(std::move(p));
+  }
+  if (assumed.empty()) assumed = built.predicted;
+  result.plan_violation = trajectory_violation(track, model, lim, *result.plans[ego_],
+                                               s_[ego_].value_or(0.0), opt.dt, assumed, opt.d_min);
+  last_plan_ = result.plans[ego_];
+  previous_request_ = request;
+  last_s_ = s_;
+  // solve_ms is the planning time; the certificate (on request) is timed on its own.
+  result.solve_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  if (usable) after_solve(request, built, tnlp->solution(), result);
+  return result;
+}
+
+}  // namespace detail
+}  // namespace rapid::solver

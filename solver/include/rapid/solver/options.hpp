@@ -1,0 +1,42 @@
+#pragma once
+// Settings shared by every planner of a race. Aggregate with commented defaults; validate() lists
+// every field error at once.
+#include <vector>
+
+#include "rapid/solver/error.hpp"
+
+namespace rapid::solver {
+
+struct PlannerOptions {
+  int horizon = 5;     // T, steps per plan (the paper: 5)
+  double dt = 0.1;     // step length [s] (the paper: 0.1)
+  double d_min = 0.3;  // collision distance between two agents' centres [m]
+
+  // Algorithm 1 (adaptive aggressiveness): alpha = alpha_inactive when
+  //   sum_i d(x_ego, x_i)^2 > (N - 1) * active_threshold_m2, else alpha_active.
+  // The threshold D compares with a sum of SQUARED distances, so it is in m^2: 2.25 m^2 means
+  // "mean distance above 1.5 m", a bit more than one horizon of travel at 2.5 m/s (1.25 m), i.e.
+  // agents that cannot meet within the horizon do not attract each other.
+  // alpha weighs sum_t d^2 [m^2] against progress [m], so it is in 1/m. 0.1 keeps the attraction's
+  // gradient (2 alpha d per step) below the unit gradient of progress at the distances where agents
+  // interact (d < 1.5 m over the 3-4 steps a decision affects): it bends paths toward the opponent
+  // (blocking, closing in) without making the leader slow down to wait.
+  double alpha_active = 0.1;
+  double alpha_inactive = 0.0;
+  double active_threshold_m2 = 2.25;
+
+  // Real-time use: wall-time budget of one solve [ms]; 0 = none. Simulations leave it 0 and rely on
+  // max_iterations, so a seeded race gives the same result whatever the machine's load.
+  double deadline_ms = 0;
+  int max_iterations = 60;  // Ipopt iteration cap per solve
+  double tolerance = 1e-6;  // Ipopt tol
+  bool warm_start = true;   // shift the previous solution (primal and duals) one step
+
+  // Pairs of agents whose initial distance exceeds d_min + 2 * (v_max * horizon * dt) + this
+  // margin cannot meet within the horizon: their collision constraints are not built [m].
+  double collision_prune_margin = 0.5;
+
+  std::vector<Error> validate() const;
+};
+
+}  // namespace rapid::solver

@@ -1,0 +1,62 @@
+#pragma once
+// Internal: what every Ipopt-based planner shares: request validation, progress memory (laps,
+// unwrapping), the warm start, the solve with its fallbacks, and timing.
+#include <chrono>
+#include <optional>
+#include <vector>
+
+#include "fallback.hpp"
+#include "ipopt_runner.hpp"
+#include "ocp_problem.hpp"
+#include "rapid/solver/planner.hpp"
+
+namespace rapid::solver::detail {
+
+class PlannerBase : public Planner {
+ public:
+  PlannerBase(PlannerKind kind, const RaceSetup& setup, int ego);
+  PlannerKind kind() const override { return kind_; }
+  int ego() const override { return ego_; }
+  void reset() override;
+  Result<PlanResult> plan(const PlanRequest& request) final;
+
+ protected:
+  // Builds this planner's problem for a validated request (s_ holds every agent's progress).
+  // `predicted` are the positions of the others that the ego's fallback plans are checked
+  // against (constant-velocity predictions).
+  struct Built {
+    OcpProblem problem;
+    int ego_k = 0;  // index of the ego in problem.agents
+    std::vector<std::vector<Eigen::Vector2d>> predicted;
+    double alpha = 0;  // Algorithm 1's choice (RAPID)
+  };
+  virtual Built build(const PlanRequest& request) = 0;
+  // Called after a solve that produced a usable joint solution (for the certificate).
+  virtual void after_solve(const PlanRequest& request, const Built& built,
+                           const OcpSolution& solution, PlanResult& result) {}
+
+  OcpAgent make_agent(int race_index, const Eigen::VectorXd& x0) const;
+  // Positions of agent j predicted at constant velocity (finite differences of its observed
+  // positions when the previous snapshot is recent, else the state's own speed and heading).
+  std::vector<Eigen::Vector2d> predict(int j, const PlanRequest& request) const;
+  // Collision pairs whose initial distance rules out meeting within the horizon are skipped.
+  bool may_meet(int i, int j, const PlanRequest& request) const;
+
+  PlannerKind kind_;
+  RaceSetup setup_;
+  int ego_;
+  std::vector<std::shared_ptr<const Dynamics>> models_;
+  std::vector<std::optional<double>> s_;       // unwrapped progress of each agent, this request
+  std::vector<std::optional<double>> last_s_;  // from the previous request
+  std::optional<PlanRequest> previous_request_;
+  std::optional<OcpSolution> warm_;
+  std::optional<Trajectory> last_plan_;  // the ego's last returned plan
+  IpoptRunner runner_;
+
+ private:
+  Status validate_request(const PlanRequest& request) const;
+  void update_progress(const PlanRequest& request);
+  void set_hints(OcpProblem& problem, const OcpSolution& start) const;
+};
+
+}  // namespace rapid::solver::detail
