@@ -1,1 +1,250 @@
-// placeholder: being written
+#include "common.hpp"
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <thread>
+
+#include "rapid/io/track_files.hpp"
+
+namespace rapid::cli {
+
+int usage_error(const std::string& command, const std::string& message) {
+  std::cerr << "rapid " << command << ": error: " << message << "\n";
+  return kExitUsage;
+}
+
+std::string flag_for_field(const std::string& field) {
+  static const std::map<std::string, std::string> flags = {
+      {"horizon", "--horizon"},
+      {"dt", "--dt"},
+      {"d_min", "--d-min"},
+      {"alpha_active", "--alpha-active"},
+      {"alpha_inactive", "--alpha-inactive"},
+      {"active_threshold_m2", "--active-threshold-m2"},
+      {"max_iterations", "--max-iterations"},
+      {"v_max", "--vmax"},
+      {"max_steps", "--max-steps"},
+      {"grid", "--grid-gap/--grid-lateral/--grid-speed/--jitter"},
+      {"track", "--track"},
+  };
+  // Agent fields come as "agents[i].v_max".
+  const auto dot = field.rfind('.');
+  const std::string leaf = dot == std::string::npos ? field : field.substr(dot + 1);
+  const auto it = flags.find(leaf);
+  return it == flags.end() ? std::string{} : it->second;
+}
+
+int report_errors(const std::string& command, const std::vector<solver::Error>& errors) {
+  for (const solver::Error& e : errors) {
+    std::string message = e.message;
+    const std::string flag = flag_for_field(e.field);
+    if (!flag.empty()) message += " (" + flag + ")";
+    usage_error(command, message);
+  }
+  return kExitUsage;
+}
+
+std::vector<std::string> split_list(const std::string& text) {
+  std::vector<std::string> out;
+  std::string item;
+  auto flush = [&] {
+    const auto b = item.find_first_not_of(" \t");
+    const auto e = item.find_last_not_of(" \t");
+    out.push_back(b == std::string::npos ? std::string{} : item.substr(b, e - b + 1));
+    item.clear();
+  };
+  for (char c : text) {
+    if (c == ',') {
+      flush();
+    } else {
+      item += c;
+    }
+  }
+  flush();
+  return out;
+}
+
+bool parse_number_list(const std::string& text, std::vector<double>* out, std::string* message) {
+  out->clear();
+  for (const std::string& item : split_list(text)) {
+    char* end = nullptr;
+    const double v = std::strtod(item.c_str(), &end);
+    if (item.empty() || *end != '\0' || !std::isfinite(v)) {
+      *message = "'" + item + "' is not a number";
+      return false;
+    }
+    out->push_back(v);
+  }
+  return true;
+}
+
+bool parse_int_list(const std::string& text, std::vector<int>* out, std::string* message) {
+  out->clear();
+  for (const std::string& item : split_list(text)) {
+    char* end = nullptr;
+    const long v = std::strtol(item.c_str(), &end, 10);
+    if (item.empty() || *end != '\0' || v < -1000000 || v > 1000000) {
+      *message = "'" + item + "' is not an integer";
+      return false;
+    }
+    out->push_back(static_cast<int>(v));
+  }
+  return true;
+}
+
+bool parse_planner_list(const std::string& text, std::vector<solver::PlannerKind>* out,
+                        std::string* message) {
+  out->clear();
+  for (const std::string& item : split_list(text)) {
+    solver::PlannerKind kind;
+    if (!solver::parse_planner_kind(item, &kind)) {
+      *message = "unknown planner '" + item + "' (known: rapid, reactive, seibr)";
+      return false;
+    }
+    out->push_back(kind);
+  }
+  return true;
+}
+
+solver::Result<std::shared_ptr<const solver::Track>> load_track(const std::string& name_or_path,
+                                                                int laps) {
+  auto track = io::resolve_track(name_or_path);
+  if (!track) return track.error();
+  if (laps == track->laps()) return std::make_shared<const solver::Track>(std::move(track).value());
+  if (!track->closed()) {
+    return solver::make_error(
+        solver::ErrorCode::invalid_argument,
+        "--laps applies to closed tracks only; '" + name_or_path + "' is open", "laps");
+  }
+  solver::TrackSpec spec = track->spec();
+  spec.laps = laps;
+  auto rebuilt = solver::Track::build(std::move(spec));
+  if (!rebuilt) return rebuilt.error();
+  return std::make_shared<const solver::Track>(std::move(rebuilt).value());
+}
+
+bool write_output(const std::string& command, const std::string& path, const std::string& text) {
+  std::ofstream file(path, std::ios::binary);
+  if (file) file << text;
+  if (!file) {
+    std::cerr << "rapid " << command << ": error: cannot write '" << path << "'\n";
+    return false;
+  }
+  return true;
+}
+
+void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required) {
+  auto* track = command.add_option("--track", flags.track,
+                                   "Built-in track name (rapid tracks list) or track file (TUM "
+                                   "CSV or JSON)");
+  if (track_required) {
+    track->required();
+  } else {
+    track->capture_default_str();
+  }
+  command.add_option("--model", flags.model, "Agent model: dubins or quadrotor")
+      ->capture_default_str();
+  command.add_option("--seed", flags.sim.seed, "Seed of the grid jitter")->capture_default_str();
+  solver::PlannerOptions& o = flags.options;
+  command.add_option("--horizon", o.horizon, "Planning horizon T [steps]")->capture_default_str();
+  command.add_option("--dt", o.dt, "Step length [s]")->capture_default_str();
+  command.add_option("--d-min", o.d_min, "Collision distance between agents' centres [m]")
+      ->capture_default_str();
+  command
+      .add_option("--alpha-active", o.alpha_active,
+                  "Algorithm 1: attraction weight when opponents are near [1/m]")
+      ->capture_default_str();
+  command
+      .add_option("--alpha-inactive", o.alpha_inactive,
+                  "Algorithm 1: attraction weight when opponents are far [1/m]")
+      ->capture_default_str();
+  command
+      .add_option("--active-threshold-m2", o.active_threshold_m2,
+                  "Algorithm 1: threshold D on the mean squared distance [m^2]")
+      ->capture_default_str();
+  command.add_option("--max-iterations", o.max_iterations, "Ipopt iteration cap per solve")
+      ->capture_default_str();
+  solver::GridOptions& g = flags.sim.grid;
+  command.add_option("--grid-gap", g.gap, "Arc length between grid slots [m]")
+      ->capture_default_str();
+  command
+      .add_option("--grid-lateral", g.lateral,
+                  "Alternating lateral offset of the slots, agent 0 to the left [m]")
+      ->capture_default_str();
+  command.add_option("--grid-speed", g.speed, "Initial speed on the grid (Dubins) [m/s]")
+      ->capture_default_str();
+  command
+      .add_option("--jitter", g.jitter,
+                  "Uniform perturbation of each slot's s and e, drawn from --seed [m]")
+      ->capture_default_str();
+}
+
+int make_race(const std::string& command, const RaceFlags& flags,
+              const std::vector<solver::PlannerKind>& planners, const std::vector<double>& vmax,
+              Race* out) {
+  solver::ModelKind model;
+  if (!solver::parse_model_kind(flags.model, &model)) {
+    return usage_error(command,
+                       "--model: unknown model '" + flags.model + "' (known: dubins, quadrotor)");
+  }
+  if (planners.empty()) return usage_error(command, "at least one agent is needed");
+  if (flags.laps < 1) return usage_error(command, "--laps must be >= 1");
+  auto track = load_track(flags.track, flags.laps);
+  if (!track) return usage_error(command, "--track: " + track.error().message);
+
+  std::vector<solver::Error> errors = flags.options.validate();
+  Race race;
+  race.track = std::move(track).value();
+  race.options = flags.options;
+  race.sim = flags.sim;
+  for (std::size_t i = 0; i < planners.size(); ++i) {
+    solver::SimAgent agent;
+    agent.spec.id = "agent" + std::to_string(i);
+    agent.spec.model = model;
+    agent.spec.limits = solver::default_limits(model);
+    if (!vmax.empty()) agent.spec.limits.v_max = vmax[i];
+    agent.planner = planners[i];
+    for (auto& e : solver::validate(agent.spec, "agents[" + std::to_string(i) + "].")) {
+      errors.push_back(std::move(e));
+    }
+    race.agents.push_back(std::move(agent));
+  }
+  if (race.sim.max_steps < 1) {
+    errors.push_back(
+        solver::make_error(solver::ErrorCode::out_of_range, "max_steps must be >= 1", "max_steps"));
+  }
+  const solver::GridOptions& g = race.sim.grid;
+  if (!(g.gap >= 0) || !(g.jitter >= 0) || !std::isfinite(g.gap) || !std::isfinite(g.jitter) ||
+      !std::isfinite(g.lateral) || !std::isfinite(g.speed)) {
+    errors.push_back(solver::make_error(solver::ErrorCode::out_of_range,
+                                        "grid gap and jitter must be finite and >= 0", "grid"));
+  }
+  if (errors.empty()) {
+    // What the planners check of the whole race (beyond each field on its own).
+    std::vector<solver::AgentSpec> specs;
+    for (const auto& a : race.agents) specs.push_back(a.spec);
+    errors = solver::RaceSetup{race.track, specs, race.options}.validate();
+  }
+  if (!errors.empty()) return report_errors(command, errors);
+  *out = std::move(race);
+  return kExitOk;
+}
+
+int hardware_threads() {
+  return static_cast<int>(std::thread::hardware_concurrency());
+}
+
+std::string compiler_description() {
+#if defined(__clang__)
+  return std::string("clang ") + __clang_version__;
+#elif defined(__GNUC__)
+  return std::string("gcc ") + __VERSION__;
+#else
+  return "unknown";
+#endif
+}
+
+}  // namespace rapid::cli

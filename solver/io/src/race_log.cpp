@@ -1,7 +1,11 @@
 #include "rapid/io/race_log.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <nlohmann/json.hpp>
+
+#include "rapid/io/svg.hpp"
 
 namespace rapid::io {
 
@@ -158,6 +162,32 @@ std::string race_json(const Simulator& sim, const SimResult& result,
     out["log"] = std::move(log);
   }
   return out.dump(options.indent) + "\n";
+}
+
+std::string race_svg(const Simulator& sim, const SimResult& result) {
+  SvgScene scene;
+  scene.track = std::make_shared<const solver::Track>(sim.track());
+  const int every = std::max(1, static_cast<int>(std::lround(1.0 / sim.options().dt)));
+  for (std::size_t i = 0; i < result.agents.size(); ++i) {
+    SvgAgentPath path;
+    path.label =
+        std::to_string(i) + ": " + result.agents[i].id + " (" + result.agents[i].planner + ")";
+    for (const auto& step : result.log) path.points.push_back(step.states[i].head<2>());
+    path.marker_every = every;
+    scene.agents.push_back(std::move(path));
+  }
+  for (const auto& c : result.collisions) scene.collisions.push_back(c.where);
+  scene.title = sim.track().name() + ", seed " + std::to_string(sim.sim_options().seed) +
+                ", winner " +
+                (result.winner ? std::to_string(*result.winner) : std::string("none")) + ", " +
+                std::to_string(result.collisions.size()) + " collision events";
+  return render_svg(scene);
+}
+
+std::string track_svg(const solver::Track& track) {
+  SvgScene scene;
+  scene.track = std::make_shared<const solver::Track>(track);
+  return render_svg(scene);
 }
 
 }  // namespace rapid::io

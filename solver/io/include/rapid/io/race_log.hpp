@@ -4,6 +4,8 @@
 // JSON stays inside rapid_io: callers get text.
 #include <string>
 
+#include "rapid/solver/track.hpp"
+
 #include "rapid/solver/simulator.hpp"
 
 namespace rapid::io {
@@ -25,5 +27,8 @@ std::string race_json(const solver::Simulator& sim, const solver::SimResult& res
 // The race as an SVG document: the track with its start and finish lines, each agent's path in its
 // colour, a marker every second (every round(1 / dt) steps) and a cross at each collision.
 std::string race_svg(const solver::Simulator& sim, const solver::SimResult& result);
+
+// The track alone (edges, centerline, start and finish lines) as an SVG document.
+std::string track_svg(const solver::Track& track);
 
 }  // namespace rapid::io
