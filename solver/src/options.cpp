@@ -16,6 +16,8 @@ std::vector<Error> PlannerOptions::validate() const {
   check(horizon >= 2 && horizon <= 50, "horizon", "must be in [2, 50] steps");
   check(finite(dt) && dt >= 0.005 && dt <= 1.0, "dt", "must be in [0.005, 1] s");
   check(finite(d_min) && d_min > 0 && d_min <= 10, "d_min", "must be in (0, 10] m");
+  check(finite(safety_margin) && safety_margin >= 0 && safety_margin <= 5, "safety_margin",
+        "must be in [0, 5] m");
   check(finite(alpha_active) && alpha_active >= 0 && alpha_active <= 100, "alpha_active",
         "must be in [0, 100] 1/m");
   check(finite(alpha_inactive) && alpha_inactive >= 0 && alpha_inactive <= 100, "alpha_inactive",

@@ -50,7 +50,8 @@ class RapidPlanner final : public PlannerBase {
         if (!may_meet(p.agents[a].id, p.agents[c].id, r)) continue;
         const int first = std::max(
             1, std::min(p.agents[a].model->position_lag(), p.agents[c].model->position_lag()));
-        for (int t = first; t <= p.T; ++t) p.collisions.push_back({a, {false, c}, t, o.d_min});
+        for (int t = first; t <= p.T; ++t)
+          p.collisions.push_back({a, {false, c}, t, o.d_min + o.safety_margin});
       }
     }
     return b;

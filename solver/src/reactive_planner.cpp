@@ -29,7 +29,8 @@ class ReactivePlanner final : public PlannerBase {
       if (!may_meet(ego_, static_cast<int>(j), r)) continue;
       const int idx = static_cast<int>(p.obstacles.size());
       p.obstacles.push_back(OcpObstacle{static_cast<int>(j), b.predicted.back()});
-      for (int t = first; t <= p.T; ++t) p.collisions.push_back({0, {true, idx}, t, o.d_min});
+      for (int t = first; t <= p.T; ++t)
+        p.collisions.push_back({0, {true, idx}, t, o.d_min + o.safety_margin});
     }
     return b;
   }

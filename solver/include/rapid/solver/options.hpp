@@ -11,6 +11,10 @@ struct PlannerOptions {
   int horizon = 5;     // T, steps per plan (the paper: 5)
   double dt = 0.1;     // step length [s] (the paper: 0.1)
   double d_min = 0.3;  // collision distance between two agents' centres [m]
+  // Planners keep d_min + safety_margin between centres in their plans: what one planner predicts
+  // of the others is never exactly what they do, and plans that touch d_min exactly (the
+  // attraction term pushes them there) would dip below it in closed loop (measured: 0.28 m).
+  double safety_margin = 0.05;  // [m]
 
   // Algorithm 1 (adaptive aggressiveness): alpha = alpha_inactive when
   //   sum_i d(x_ego, x_i)^2 > (N - 1) * active_threshold_m2, else alpha_active.
