@@ -220,6 +220,7 @@ TEST_CASE("SVG: track layers, agents, markers, collisions") {
   }
   scene.collisions = {t->position(8.0), t->position(12.0)};
   const std::string svg = io::render_svg(scene);
+  CHECK(io::write_text_file("/tmp/rapid_race_scene.svg", svg).ok());
   CHECK(svg.rfind("<svg", 0) == 0);
   CHECK(svg.find("</svg>") != std::string::npos);
   CHECK(count(svg, "<polyline") == 3);
