@@ -418,3 +418,27 @@ TEST_CASE("deterministic: the same seed gives bitwise the same race") {
   // The circle's finish is one lap (8 * 2 pi m) after the start: everyone gets round.
   CHECK(a.agents[0].final_progress > 0);
 }
+
+TEST_CASE("quadrotor: the applied control is clamped to planar v_max with vz and rates zero") {
+  auto track = straight_track(40, 1.5, 1.5);
+  SimOptions sim;
+  sim.max_steps = 10;
+  std::vector<SimAgent> agents(1);
+  agents[0].spec = AgentSpec{"q", ModelKind::quadrotor, default_limits(ModelKind::quadrotor)};
+  agents[0].planner = PlannerKind::reactive;
+  ControlLaw too_fast = [](const PlanRequest&, int) {
+    Eigen::VectorXd u(6);
+    u << 3.0, 0.0, 0.5, 0.1, 0.0, 0.2;  // 3 m/s > v_max = 1.8, climbing and turning
+    return u;
+  };
+  Simulator s = make_sim(track, agents, sim, fake_factory(too_fast));
+  SimResult r = s.run();
+  CHECK(r.agents[0].clamped_controls == 10);
+  const Eigen::VectorXd& u = *r.log[0].controls[0];
+  CHECK(u(0) == doctest::Approx(1.8));
+  for (int k = 1; k < 6; ++k) CHECK(u(k) == 0.0);
+  const Eigen::VectorXd& x = r.log.back().states[0];
+  CHECK(x(2) == kGridAltitude);
+  CHECK(x(5) == doctest::Approx(r.log[0].states[0](5)));
+  CHECK(r.agents[0].final_progress == doctest::Approx(track->start_s() - 0.5 + 1.8).epsilon(1e-6));
+}
