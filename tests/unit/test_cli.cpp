@@ -19,13 +19,19 @@ struct Run {
   std::string out, err;
 };
 
+// A scratch directory for this test process, removed at exit.
+struct Scratch {
+  fs::path dir = fs::temp_directory_path() / ("rapid_test_cli_" + std::to_string(::getpid()));
+  Scratch() { fs::create_directories(dir); }
+  ~Scratch() {
+    std::error_code ignored;
+    fs::remove_all(dir, ignored);
+  }
+};
+
 fs::path scratch_dir() {
-  static const fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("rapid_test_cli_" + std::to_string(::getpid()));
-    fs::create_directories(d);
-    return d;
-  }();
-  return dir;
+  static const Scratch scratch;
+  return scratch.dir;
 }
 
 std::string slurp(const fs::path& path) {
@@ -259,4 +265,25 @@ TEST_CASE("rapid bench writes one entry per (ego, agents) with the ego's solve t
   CHECK(contains(open.err, "closed"));
   CHECK(rapid("bench --agents 2,x").code == 2);
   CHECK(rapid("bench --ego nope").code == 2);
+}
+
+TEST_CASE("track files work wherever a track name does; a malformed file exits 2") {
+  const std::string kidney = std::string(RAPID_TEST_DATA_DIR) + "/kidney.csv";
+  const Run show = rapid("tracks show " + kidney + " --json");
+  REQUIRE_MESSAGE(show.code == 0, show.err);
+  CHECK(json::parse(show.out)["closed"] == true);
+  const fs::path path = scratch_dir() / "kidney.json";
+  const Run sim = rapid("sim --track " + kidney +
+                        " --planners reactive,reactive --laps 2 --max-steps 10 --no-log --json " +
+                        path.string());
+  REQUIRE_MESSAGE(sim.code == 0, sim.err);
+  const json d = json::parse(slurp(path));
+  CHECK(d["track"]["laps"] == 2);
+  CHECK(d["track"]["source"] == kidney);
+  CHECK_FALSE(d.contains("log"));
+
+  const Run bad = rapid("sim --track " + std::string(RAPID_TEST_DATA_DIR) +
+                        "/malformed.csv --planners reactive");
+  CHECK(bad.code == 2);
+  CHECK(contains(bad.err, "malformed.csv"));
 }
