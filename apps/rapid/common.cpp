@@ -21,6 +21,7 @@ std::string flag_for_field(const std::string& field) {
       {"horizon", "--horizon"},
       {"dt", "--dt"},
       {"d_min", "--d-min"},
+      {"safety_margin", "--safety-margin"},
       {"alpha_active", "--alpha-active"},
       {"alpha_inactive", "--alpha-inactive"},
       {"active_threshold_m2", "--active-threshold-m2"},

@@ -48,6 +48,7 @@ json options_json(const solver::PlannerOptions& o) {
   return json{{"horizon", o.horizon},
               {"dt", o.dt},
               {"d_min", o.d_min},
+              {"safety_margin", o.safety_margin},
               {"alpha_active", o.alpha_active},
               {"alpha_inactive", o.alpha_inactive},
               {"active_threshold_m2", o.active_threshold_m2},
