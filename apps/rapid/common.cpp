@@ -155,6 +155,10 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required) {
   command.add_option("--d-min", o.d_min, "Collision distance between agents' centres [m]")
       ->capture_default_str();
   command
+      .add_option("--safety-margin", o.safety_margin,
+                  "Planners keep d_min plus this margin between centres in their plans [m]")
+      ->capture_default_str();
+  command
       .add_option("--alpha-active", o.alpha_active,
                   "Algorithm 1: attraction weight when opponents are near [1/m]")
       ->capture_default_str();
