@@ -67,6 +67,10 @@ struct Progress {
 };
 
 // The equilibrium certificate: each agent's best response to the others' planned trajectories.
+// Joint solves stop at Ipopt tol 1e-6 and best responses at 1e-8, which leaves gains of order
+// 1e-6 m at a true local equilibrium; a warm gain above this tolerance [m of progress] means the
+// joint plan is not one.
+inline constexpr double kNashGapTolerance = 1e-4;
 struct BestResponseCheck {
   int agent = 0;          // race index
   double joint_cost = 0;  // J^i at the joint plan (paper's eq. (cost))
