@@ -1,8 +1,37 @@
 #include "ipopt_runner.hpp"
 
 #include <malloc.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <time.h>
+#include <unistd.h>
 
 #include <mutex>
+
+namespace rapid::solver::detail {
+namespace {
+// True while this thread is inside an Ipopt solve (see getrusage below).
+thread_local bool t_in_solve = false;
+}  // namespace
+}  // namespace rapid::solver::detail
+
+// Ipopt 3.11 times each of its internal tasks with getrusage: about 100 system calls per
+// iteration, a large share of a millisecond solve. Its timings are never used here (deadlines are
+// wall time, checked by the TNLP; max_cpu_time is disabled), and 3.11 has no option to turn them
+// off. So while a solve runs on this thread, getrusage(RUSAGE_SELF) is answered from the
+// monotonic clock (vDSO, no system call); every other call, and every call outside a solve, goes
+// to the kernel unchanged. This definition interposes libc's for the whole process.
+extern "C" int getrusage(int who, struct rusage* usage) {
+  if (rapid::solver::detail::t_in_solve && who == RUSAGE_SELF && usage != nullptr) {
+    timespec ts{};
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    *usage = rusage{};
+    usage->ru_utime.tv_sec = ts.tv_sec;
+    usage->ru_utime.tv_usec = ts.tv_nsec / 1000;
+    return 0;
+  }
+  return static_cast<int>(syscall(SYS_getrusage, who, usage));
+}
 
 namespace rapid::solver::detail {
 
@@ -134,11 +163,13 @@ SolveReport IpoptRunner::solve(const Ipopt::SmartPtr<OcpTnlp>& tnlp,
   apply_options(*app_, settings);
   problem.set_deadline(settings.deadline);
   Ipopt::ApplicationReturnStatus status = Ipopt::Internal_Error;
+  t_in_solve = true;
   try {
     status = app_->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(Ipopt::GetRawPtr(tnlp)));
   } catch (...) {
     status = Ipopt::NonIpopt_Exception_Thrown;
   }
+  t_in_solve = false;
   SolveReport r;
   r.wall_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
