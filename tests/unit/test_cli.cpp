@@ -159,7 +159,8 @@ TEST_CASE("rapid --help and rapid sim --help list every flag") {
                            "--grid-gap",
                            "--grid-lateral",
                            "--grid-speed",
-                           "--jitter"}) {
+                           "--jitter",
+                           "--safety-margin"}) {
     CAPTURE(flag);
     CHECK(contains(sim.out, flag));
   }
