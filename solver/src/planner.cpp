@@ -33,6 +33,8 @@ const char* to_string(PlanStatus status) {
   switch (status) {
     case PlanStatus::solved:
       return "solved";
+    case PlanStatus::solved_relaxed:
+      return "solved_relaxed";
     case PlanStatus::fallback_iterate:
       return "fallback_iterate";
     case PlanStatus::fallback_shifted:
@@ -203,6 +205,14 @@ bool PlannerBase::may_meet(int i, int j, const PlanRequest& r) const {
   return d <= o.d_min + reach * (speed_bound(i, a) + speed_bound(j, b)) + o.collision_prune_margin;
 }
 
+double PlannerBase::required_distance(double d0, int t, bool* relaxed) const {
+  const PlannerOptions& o = setup_.options;
+  const double d_req = o.d_min + o.safety_margin;
+  if (d0 >= d_req) return d_req;
+  *relaxed = true;
+  return std::min(d_req, d0 + o.recovery_separation_rate * t * o.dt);
+}
+
 void PlannerBase::set_hints(OcpProblem& problem, const OcpSolution& start) const {
   const Track& track = *setup_.track;
   for (auto& a : problem.agents) {
@@ -223,14 +233,11 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   const Track& track = *setup_.track;
 
   Built built = build(request);
-  OcpProblem& problem = built.problem;
-  problem.track = &track;
+  built.problem.track = &track;
   const bool warm = opt.warm_start && warm_.has_value();
-  OcpSolution start = shift_solution(warm ? *warm_ : OcpSolution{}, problem);
-  set_hints(problem, start);
+  OcpSolution start = shift_solution(warm ? *warm_ : OcpSolution{}, built.problem);
+  set_hints(built.problem, start);
 
-  Ipopt::SmartPtr<OcpTnlp> tnlp = new OcpTnlp(problem);
-  tnlp->set_start(start);
   SolveSettings settings;
   settings.warm = warm && start.has_duals;
   settings.max_iterations = request.max_iterations.value_or(opt.max_iterations);
@@ -239,13 +246,49 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   if (deadline_ms > 0) {
     settings.deadline = t0 + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000));
   }
-  const SolveReport report = runner_.solve(tnlp, settings);
+
+  // A solve's plan is usable when it converged, or when it stopped early (deadline, iteration
+  // cap) at an iterate that satisfies every constraint.
+  struct Attempt {
+    Ipopt::SmartPtr<OcpTnlp> tnlp;
+    SolveReport report;
+    std::optional<PlanStatus> usable;
+  };
+  auto attempt = [&](const OcpProblem& problem, const SolveSettings& ss) {
+    Attempt a;
+    a.tnlp = new OcpTnlp(problem);
+    a.tnlp->set_start(start);
+    a.report = runner_.solve(a.tnlp, ss);
+    if (!a.tnlp->finalized()) return a;
+    if (a.report.ok()) {
+      a.usable = PlanStatus::solved;
+    } else {
+      std::vector<double> x(a.tnlp->num_variables()), zl(x.size()), zu(x.size()),
+          lam(a.tnlp->num_constraints());
+      a.tnlp->pack(a.tnlp->solution(), x.data(), zl.data(), zu.data(), lam.data());
+      if (a.tnlp->violation(x.data()) <= 1e-6) a.usable = PlanStatus::fallback_iterate;
+    }
+    return a;
+  };
+
+  Attempt first = attempt(built.problem, settings);
+  Attempt* used = &first;
+  std::optional<Attempt> second;
+  const bool gave_up = first.report.outcome == SolveOutcome::infeasible ||
+                       first.report.outcome == SolveOutcome::failed;
+  if (!first.usable && gave_up && relax(built)) {
+    // The nominal problem failed; the relaxed one (see relax()) is solved cold.
+    SolveSettings ss = settings;
+    ss.warm = false;
+    second = attempt(built.problem, ss);
+    if (second->usable) used = &*second;
+  }
 
   PlanResult result;
   result.ego = ego_;
-  result.solver_status = report.status;
-  result.iterations = report.iterations;
-  result.constraint_violation = report.constraint_violation;
+  result.solver_status = first.report.status;
+  result.iterations = first.report.iterations + (second ? second->report.iterations : 0);
+  result.constraint_violation = used->report.constraint_violation;
   result.plans.assign(setup_.agents.size(), std::nullopt);
   result.progress.assign(setup_.agents.size(), std::nullopt);
   for (size_t i = 0; i < setup_.agents.size(); ++i) {
@@ -262,31 +305,17 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   const Eigen::VectorXd& x_ego = *request.states[ego_];
   const AgentLimits& lim = setup_.agents[ego_].limits;
   const Dynamics& model = *models_[ego_];
-  auto to_traj = [](const OcpSolution::AgentPart& part) { return Trajectory{part.x, part.u}; };
-
-  bool usable = false;
-  if (tnlp->finalized()) {
-    const OcpSolution& sol = tnlp->solution();
-    if (report.ok()) {
-      result.status = PlanStatus::solved;
-      usable = true;
-    } else {
-      std::vector<double> x(tnlp->num_variables()), zl(x.size()), zu(x.size()),
-          lam(tnlp->num_constraints());
-      tnlp->pack(sol, x.data(), zl.data(), zu.data(), lam.data());
-      if (tnlp->violation(x.data()) <= 1e-6) {
-        result.status = PlanStatus::fallback_iterate;
-        usable = true;
-      }
-    }
-    if (usable) {
-      for (const auto& part : sol.agents) result.plans[part.id] = to_traj(part);
-      warm_ = sol;
-    }
-  }
-  if (!usable) {
+  const double s0 = s_[ego_].value_or(0.0);
+  const bool usable = used->usable.has_value();
+  if (usable) {
+    const OcpSolution& sol = used->tnlp->solution();
+    for (const auto& part : sol.agents) result.plans[part.id] = Trajectory{part.x, part.u};
+    warm_ = sol;
+    result.status = *used->usable;
+    const bool relaxed = built.relaxed_start || used != &first;
+    if (relaxed && result.status == PlanStatus::solved) result.status = PlanStatus::solved_relaxed;
+  } else {
     warm_.reset();  // a failed iterate is a poor start: the next solve is cold
-    const double s0 = s_[ego_].value_or(0.0);
     std::optional<Trajectory> plan;
     if (last_plan_ && static_cast<int>(last_plan_->controls.size()) == opt.horizon) {
       Trajectory shifted = shifted_plan(track, model, lim, *last_plan_, x_ego, s0, opt.dt);
@@ -304,7 +333,7 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   }
   result.fallback = result.status != PlanStatus::solved;
   if (result.fallback) {
-    switch (report.outcome) {
+    switch (first.report.outcome) {
       case SolveOutcome::time_limit:
         result.reason = FallbackReason::time_limit;
         break;
@@ -314,18 +343,20 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
       case SolveOutcome::infeasible:
         result.reason = FallbackReason::infeasible;
         break;
+      case SolveOutcome::converged:
+      case SolveOutcome::acceptable:
+        result.reason = FallbackReason::none;
+        break;
       default:
         result.reason = FallbackReason::solver_error;
     }
-    // A snapshot that already violates a constraint the plan cannot repair explains the failure.
-    std::vector<std::vector<Eigen::Vector2d>> now;
-    for (const auto& o : built.predicted) now.push_back({o[0]});
-    const TrackFrame fr = track.project(x_ego[0], x_ego[1], s_[ego_].value_or(0.0));
-    bool bad_start = fr.w_left - fr.e < lim.radius || fr.w_right + fr.e < lim.radius;
-    for (const auto& o : now)
+    // A snapshot that already violates a constraint explains the failure (or the relaxation).
+    const TrackFrame fr = track.project(x_ego[0], x_ego[1], s0);
+    bool bad_start =
+        built.relaxed_start || fr.w_left - fr.e < lim.radius || fr.w_right + fr.e < lim.radius;
+    for (const auto& o : built.predicted)
       bad_start |= (Eigen::Vector2d(x_ego[0], x_ego[1]) - o[0]).norm() < opt.d_min;
-    if (bad_start && result.status != PlanStatus::fallback_iterate)
-      result.reason = FallbackReason::infeasible_start;
+    if (bad_start) result.reason = FallbackReason::infeasible_start;
   }
   result.alpha = built.alpha;
   // The returned plan is checked against what the planner assumed of the others: the joint plan's
@@ -338,15 +369,16 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
     assumed.push_back(std::move(p));
   }
   if (assumed.empty()) assumed = built.predicted;
-  result.plan_violation = trajectory_violation(track, model, lim, *result.plans[ego_],
-                                               s_[ego_].value_or(0.0), opt.dt, assumed, opt.d_min);
+  result.plan_violation =
+      trajectory_violation(track, model, lim, *result.plans[ego_], s0, opt.dt, assumed, opt.d_min);
   last_plan_ = result.plans[ego_];
   previous_request_ = request;
   last_s_ = s_;
   // solve_ms is the planning time; the certificate (on request) is timed on its own.
   result.solve_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  if (usable) after_solve(request, built, tnlp->solution(), result);
+  if (usable && used == &first && !built.relaxed_start)
+    after_solve(request, built, used->tnlp->solution(), result);
   return result;
 }
 

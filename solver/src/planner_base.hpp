@@ -28,9 +28,15 @@ class PlannerBase : public Planner {
     OcpProblem problem;
     int ego_k = 0;  // index of the ego in problem.agents
     std::vector<std::vector<Eigen::Vector2d>> predicted;
-    double alpha = 0;  // Algorithm 1's choice (RAPID)
+    double alpha = 0;            // Algorithm 1's choice (RAPID)
+    bool relaxed_start = false;  // some separation is already violated: relaxed from the start
   };
   virtual Built build(const PlanRequest& request) = 0;
+  // A second, relaxed problem after the nominal one failed; false: none.
+  virtual bool relax(Built& built) { return false; }
+  // The required separation at step t of a pair `d0` apart now: d_req, or, when d0 < d_req (the
+  // snapshot already violates it), growing back from d0 at recovery_separation_rate.
+  double required_distance(double d0, int t, bool* relaxed) const;
   // Called after a solve that produced a usable joint solution (for the certificate).
   virtual void after_solve(const PlanRequest& request, const Built& built,
                            const OcpSolution& solution, PlanResult& result) {}

@@ -2,6 +2,7 @@
 // adaptive aggressiveness. Its solution is a generalized Nash equilibrium of the racing game; the
 // ego applies its own part.
 #include <algorithm>
+#include <cmath>
 
 #include "certificate.hpp"
 #include "planner_base.hpp"
@@ -50,8 +51,11 @@ class RapidPlanner final : public PlannerBase {
         if (!may_meet(p.agents[a].id, p.agents[c].id, r)) continue;
         const int first = std::max(
             1, std::min(p.agents[a].model->position_lag(), p.agents[c].model->position_lag()));
+        const Eigen::VectorXd& xa = p.agents[a].x0;
+        const Eigen::VectorXd& xc = p.agents[c].x0;
+        const double d0 = std::hypot(xa[0] - xc[0], xa[1] - xc[1]);
         for (int t = first; t <= p.T; ++t)
-          p.collisions.push_back({a, {false, c}, t, o.d_min + o.safety_margin});
+          p.collisions.push_back({a, {false, c}, t, required_distance(d0, t, &b.relaxed_start)});
       }
     }
     return b;

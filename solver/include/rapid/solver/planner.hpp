@@ -37,7 +37,12 @@ struct PlanRequest {
 };
 
 enum class PlanStatus {
-  solved,            // Ipopt converged (tol or acceptable level); the plan is its solution
+  solved,  // Ipopt converged (tol or acceptable level); the plan is its solution
+  // A relaxed problem was solved: the snapshot already violated a separation (agents closer than
+  // required: the required distance then grows back from the current one, see
+  // PlannerOptions::recovery_separation_rate), or the nominal problem failed and the planner's
+  // relaxation solved (reactive MPC: constraints against agents behind the ego dropped).
+  solved_relaxed,
   fallback_iterate,  // the solve stopped early (deadline, iterations) at a feasible iterate
   fallback_shifted,  // the previous plan shifted one step, re-simulated and still feasible
   fallback_brake,    // braking along the track: the last resort
