@@ -209,7 +209,8 @@ double PlannerBase::required_distance(double d0, int t, bool* relaxed) const {
   const PlannerOptions& o = setup_.options;
   const double d_req = o.d_min + o.safety_margin;
   if (d0 >= d_req) return d_req;
-  *relaxed = true;
+  // Inside the safety margin but not below d_min is normal closed-loop play, not a fallback.
+  if (d0 < o.d_min) *relaxed = true;
   return std::min(d_req, d0 + o.recovery_separation_rate * t * o.dt);
 }
 

@@ -35,7 +35,8 @@ class PlannerBase : public Planner {
   // A second, relaxed problem after the nominal one failed; false: none.
   virtual bool relax(Built& built) { return false; }
   // The required separation at step t of a pair `d0` apart now: d_req, or, when d0 < d_req (the
-  // snapshot already violates it), growing back from d0 at recovery_separation_rate.
+  // snapshot already violates it), growing back from d0 at recovery_separation_rate. Sets
+  // *relaxed when d0 < d_min (a real overlap: the plan is then flagged solved_relaxed).
   double required_distance(double d0, int t, bool* relaxed) const;
   // Called after a solve that produced a usable joint solution (for the certificate).
   virtual void after_solve(const PlanRequest& request, const Built& built,
