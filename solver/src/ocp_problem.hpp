@@ -17,7 +17,9 @@
 //   speed      vx^2 + vy^2 <= v_max^2 (quadrotor only)      k, t = 0..T-1
 //   collisions |p_a,t - p_b,t|^2 >= d_min^2                 as listed (b an agent or an obstacle)
 // Objective: sum_k -w_k s(p^k_T) + sum pair_costs weight * |p_a,t - p_b,t|^2
-//            + sum linear_costs c^T p_a,t.
+//            + sum linear_costs c^T p_a,t + soft_penalty * sum of slacks.
+// Soft rows (soft track margins, soft collisions) each own one slack variable sigma >= 0, placed
+// after all agents' blocks, added to the row: g(x) + sigma >= lower bound.
 #include <Eigen/Core>
 #include <vector>
 
@@ -35,6 +37,10 @@ struct OcpAgent {
   double progress_weight = 1.0;  // objective term -w * s(p_T)
   std::vector<double> s_hint;    // t = 0..T: unwrapped hint for the track projection
   bool track_constraint = true;
+  // Soft track margins: each row gets a slack sigma >= 0 (margin + sigma >= radius) priced at
+  // OcpProblem::soft_penalty per metre, so an agent already at or beyond an edge gets the plan
+  // that violates least instead of an infeasible problem.
+  bool soft_track = false;
 };
 
 // Positions of something not planned in this problem, t = 0..T.
@@ -61,6 +67,7 @@ struct OcpCollision {
   Other b;
   int t = 0;
   double d_min = 0;
+  bool soft = false;  // |p_a - p_b|^2 + sigma >= d_min^2, sigma >= 0 priced at soft_penalty
 };
 
 struct OcpLinearCost {
@@ -78,6 +85,10 @@ struct OcpProblem {
   std::vector<OcpPairCost> pair_costs;
   std::vector<OcpCollision> collisions;
   std::vector<OcpLinearCost> linear_costs;
+  // Price of a soft row's slack in the objective (progress metres per unit of the row: m for
+  // track margins, m^2 for collisions). Far above any multiplier of these rows in practice, so
+  // the slacks are zero whenever the hard problem is feasible (an exact penalty).
+  double soft_penalty = 100.0;
 };
 
 // A primal-dual point of a problem, keyed by race indices so that it can be shifted onto the next

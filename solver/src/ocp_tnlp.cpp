@@ -58,6 +58,14 @@ OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
   row += static_cast<int>(problem_.collisions.size());
   n_ = offset;
   m_ = row;
+  for (size_t k = 0; k < problem_.agents.size(); ++k) {
+    const AgentLayout& L = layout_[k];
+    if (L.track_row < 0 || !problem_.agents[k].soft_track) continue;
+    for (int r = L.track_row; r < L.track_row + 2 * (T - L.first_track_t + 1); ++r)
+      soft_rows_.push_back(r);
+  }
+  for (size_t q = 0; q < problem_.collisions.size(); ++q)
+    if (problem_.collisions[q].soft) soft_rows_.push_back(coll_row_ + static_cast<int>(q));
   frames_.resize(problem_.agents.size() * (T + 1));
   int scratch = 0;
   for (const auto& a : problem_.agents) {
@@ -66,9 +74,9 @@ OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
   }
   scratch_.resize(scratch + 16);
   build_structure();
-  start_x_.assign(n_, 0.0);
-  start_zl_.assign(n_, 0.0);
-  start_zu_.assign(n_, 0.0);
+  start_x_.assign(num_variables(), 0.0);
+  start_zl_.assign(num_variables(), 0.0);
+  start_zu_.assign(num_variables(), 0.0);
   start_lambda_.assign(m_, 0.0);
 }
 
@@ -139,6 +147,11 @@ void OcpTnlp::build_structure() {
         jac_cols_.push_back(xidx(cl.b.index, cl.t, c));
       }
     }
+  }
+
+  for (size_t k = 0; k < soft_rows_.size(); ++k) {
+    jac_rows_.push_back(soft_rows_[k]);
+    jac_cols_.push_back(n_ + static_cast<int>(k));
   }
 
   // Hessian of the Lagrangian (lower triangle; duplicates are summed by Ipopt), in the order
@@ -212,7 +225,7 @@ void OcpTnlp::update_frames(const double* x, bool new_x) {
 
 bool OcpTnlp::get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
                            IndexStyleEnum& index_style) {
-  n = n_;
+  n = num_variables();
   m = m_;
   nnz_jac_g = static_cast<Index>(jac_rows_.size());
   nnz_h_lag = static_cast<Index>(hess_rows_.size());
@@ -270,6 +283,7 @@ bool OcpTnlp::get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number
     g_l[coll_row_ + q] = d * d;
     g_u[coll_row_ + q] = kInf;
   }
+  for (size_t k = 0; k < soft_rows_.size(); ++k) x_l[n_ + k] = 0.0;
   (void)m;
   return true;
 }
@@ -277,13 +291,25 @@ bool OcpTnlp::get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number
 void OcpTnlp::set_start(const OcpSolution& start) {
   pack(start, start_x_.data(), start_zl_.data(), start_zu_.data(), start_lambda_.data());
   start_has_duals_ = start.has_duals;
+  if (!soft_rows_.empty()) {
+    // Each slack starts where its row is satisfied (with a little room), so the start is as
+    // feasible in the soft rows as it can be.
+    std::vector<double> xl(num_variables()), xu(num_variables()), gl(m_), gu(m_), g(m_);
+    get_bounds_info(num_variables(), xl.data(), xu.data(), m_, gl.data(), gu.data());
+    for (size_t k = 0; k < soft_rows_.size(); ++k) start_x_[n_ + k] = 0.0;
+    eval_g(num_variables(), start_x_.data(), true, m_, g.data());
+    for (size_t k = 0; k < soft_rows_.size(); ++k) {
+      const int r = soft_rows_[k];
+      start_x_[n_ + k] = std::max(0.0, gl[r] - g[r]) + 1e-4;
+    }
+  }
 }
 
 void OcpTnlp::pack(const OcpSolution& s, double* x, double* zl, double* zu, double* lambda) const {
   const int T = problem_.T;
-  std::fill(x, x + n_, 0.0);
-  std::fill(zl, zl + n_, 0.0);
-  std::fill(zu, zu + n_, 0.0);
+  std::fill(x, x + num_variables(), 0.0);
+  std::fill(zl, zl + num_variables(), 0.0);
+  std::fill(zu, zu + num_variables(), 0.0);
   std::fill(lambda, lambda + m_, 0.0);
   for (size_t k = 0; k < problem_.agents.size(); ++k) {
     const AgentLayout& L = layout_[k];
@@ -413,6 +439,7 @@ bool OcpTnlp::eval_f(Index n, const Number* x, bool new_x, Number& obj) {
   for (const auto& pc : problem_.pair_costs)
     f += pc.weight * (pos(x, pc.a, pc.t) - other_pos(x, pc.b, pc.t)).squaredNorm();
   for (const auto& lc : problem_.linear_costs) f += lc.c.dot(pos(x, lc.a, lc.t));
+  for (size_t k = 0; k < soft_rows_.size(); ++k) f += problem_.soft_penalty * x[n_ + k];
   obj = f;
   return std::isfinite(f);
 }
@@ -443,6 +470,7 @@ bool OcpTnlp::eval_grad_f(Index n, const Number* x, bool new_x, Number* grad) {
     grad[A] += lc.c[0];
     grad[A + 1] += lc.c[1];
   }
+  for (size_t k = 0; k < soft_rows_.size(); ++k) grad[n_ + k] = problem_.soft_penalty;
   return true;
 }
 
@@ -478,6 +506,7 @@ bool OcpTnlp::eval_g(Index n, const Number* x, bool new_x, Index m, Number* g) {
     const OcpCollision& cl = problem_.collisions[q];
     g[coll_row_ + q] = (pos(x, cl.a, cl.t) - other_pos(x, cl.b, cl.t)).squaredNorm();
   }
+  for (size_t k = 0; k < soft_rows_.size(); ++k) g[soft_rows_[k]] += x[n_ + k];
   return true;
 }
 
@@ -537,6 +566,7 @@ bool OcpTnlp::eval_jac_g(Index n, const Number* x, bool new_x, Index m, Index ne
       *v++ = -2 * d[1];
     }
   }
+  for (size_t k = 0; k < soft_rows_.size(); ++k) *v++ = 1.0;
   return v - values == nele_jac;
 }
 
@@ -623,6 +653,8 @@ void OcpTnlp::finalize_solution(Ipopt::SolverReturn status, Index n, const Numbe
   solver_return_ = status;
   objective_ = obj_value;
   solution_ = unpack(x, z_L, z_U, lambda);
+  max_slack_ = 0;
+  for (size_t k = 0; k < soft_rows_.size(); ++k) max_slack_ = std::max(max_slack_, x[n_ + k]);
   if (ip_data != nullptr) iterations_ = ip_data->iter_count();
   if (ip_cq != nullptr) {
     kkt_.constraint_violation = ip_cq->unscaled_curr_nlp_constraint_violation(Ipopt::NORM_MAX);
@@ -643,11 +675,12 @@ bool OcpTnlp::intermediate_callback(Ipopt::AlgorithmMode, Index iter, Number, Nu
 }
 
 double OcpTnlp::violation(const double* x) {
-  std::vector<double> xl(n_), xu(n_), gl(m_), gu(m_), g(m_);
-  get_bounds_info(n_, xl.data(), xu.data(), m_, gl.data(), gu.data());
-  eval_g(n_, x, true, m_, g.data());
+  const int n = num_variables();
+  std::vector<double> xl(n), xu(n), gl(m_), gu(m_), g(m_);
+  get_bounds_info(n, xl.data(), xu.data(), m_, gl.data(), gu.data());
+  eval_g(n, x, true, m_, g.data());
   double worst = 0;
-  for (int i = 0; i < n_; ++i) worst = std::max({worst, xl[i] - x[i], x[i] - xu[i]});
+  for (int i = 0; i < n; ++i) worst = std::max({worst, xl[i] - x[i], x[i] - xu[i]});
   for (int j = 0; j < m_; ++j) worst = std::max({worst, gl[j] - g[j], g[j] - gu[j]});
   return worst;
 }

@@ -23,7 +23,9 @@ class OcpTnlp final : public Ipopt::TNLP {
  public:
   explicit OcpTnlp(const OcpProblem& problem);
 
-  int num_variables() const { return n_; }
+  int num_variables() const { return n_ + static_cast<int>(soft_rows_.size()); }
+  // Largest slack of the soft rows at the last solution (0: no nominal constraint violated).
+  double max_slack() const { return max_slack_; }
   int num_constraints() const { return m_; }
 
   // The starting point: primal from `start` (agents matched by id; missing ones cold), duals too
@@ -101,7 +103,9 @@ class OcpTnlp final : public Ipopt::TNLP {
 
   OcpProblem problem_;
   std::vector<AgentLayout> layout_;
-  int n_ = 0, m_ = 0, coll_row_ = 0;
+  int n_ = 0, m_ = 0, coll_row_ = 0;  // n_: decision variables without the slacks
+  std::vector<int> soft_rows_;        // row of each slack variable n_ + k
+  double max_slack_ = 0;
   std::vector<int> jac_rows_, jac_cols_, hess_rows_, hess_cols_;
   std::vector<TrackFrame> frames_;
   bool frames_valid_ = false;

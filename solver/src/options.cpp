@@ -18,9 +18,6 @@ std::vector<Error> PlannerOptions::validate() const {
   check(finite(d_min) && d_min > 0 && d_min <= 10, "d_min", "must be in (0, 10] m");
   check(finite(safety_margin) && safety_margin >= 0 && safety_margin <= 5, "safety_margin",
         "must be in [0, 5] m");
-  check(finite(recovery_separation_rate) && recovery_separation_rate > 0 &&
-            recovery_separation_rate <= 100,
-        "recovery_separation_rate", "must be in (0, 100] m/s");
   check(finite(alpha_active) && alpha_active >= 0 && alpha_active <= 100, "alpha_active",
         "must be in [0, 100] 1/m");
   check(finite(alpha_inactive) && alpha_inactive >= 0 && alpha_inactive <= 100, "alpha_inactive",

@@ -123,11 +123,15 @@ Status PlannerBase::validate_request(const PlanRequest& r) const {
     Status s = validate_state(*models_[i], r.states[i]->data(), r.states[i]->size(), field);
     if (!s) return s;
   }
-  if (r.deadline_ms && (!std::isfinite(*r.deadline_ms) || *r.deadline_ms < 0)) {
-    return make_error(ErrorCode::out_of_range, "deadline_ms must be >= 0", "deadline_ms");
+  // The same ranges as PlannerOptions (a larger deadline overflowed the clock arithmetic).
+  if (r.deadline_ms &&
+      (!std::isfinite(*r.deadline_ms) || *r.deadline_ms < 0 || *r.deadline_ms > 60000)) {
+    return make_error(ErrorCode::out_of_range, "deadline_ms must be in [0, 60000] ms",
+                      "deadline_ms");
   }
-  if (r.max_iterations && *r.max_iterations < 1) {
-    return make_error(ErrorCode::out_of_range, "max_iterations must be >= 1", "max_iterations");
+  if (r.max_iterations && (*r.max_iterations < 1 || *r.max_iterations > 10000)) {
+    return make_error(ErrorCode::out_of_range, "max_iterations must be in [1, 10000]",
+                      "max_iterations");
   }
   return Ok{};
 }
@@ -161,13 +165,16 @@ void PlannerBase::update_progress(const PlanRequest& r) {
   }
 }
 
-OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0) const {
+OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0, bool* relaxed) const {
   OcpAgent a;
   a.id = i;
   a.model = models_[i].get();
   a.limits = setup_.agents[i].limits;
   a.x0 = x0;
   a.s_hint.assign(setup_.options.horizon + 1, s_[i].value_or(0.0));
+  const TrackFrame fr = setup_.track->project(x0[0], x0[1], a.s_hint[0]);
+  const double m0 = std::min(fr.w_left - fr.e, fr.w_right + fr.e);
+  if (m0 < a.limits.radius && relaxed != nullptr) *relaxed = true;
   return a;
 }
 
@@ -205,13 +212,15 @@ bool PlannerBase::may_meet(int i, int j, const PlanRequest& r) const {
   return d <= o.d_min + reach * (speed_bound(i, a) + speed_bound(j, b)) + o.collision_prune_margin;
 }
 
-double PlannerBase::required_distance(double d0, int t, bool* relaxed) const {
+OcpCollision PlannerBase::collision(int a, Other b, int t, double d0, bool* overlap) const {
   const PlannerOptions& o = setup_.options;
-  const double d_req = o.d_min + o.safety_margin;
-  if (d0 >= d_req) return d_req;
-  // Inside the safety margin but not below d_min is normal closed-loop play, not a fallback.
-  if (d0 < o.d_min) *relaxed = true;
-  return std::min(d_req, d0 + o.recovery_separation_rate * t * o.dt);
+  OcpCollision c;
+  c.a = a;
+  c.b = b;
+  c.t = t;
+  c.d_min = o.d_min + o.safety_margin;
+  if (d0 < o.d_min) *overlap = true;
+  return c;
 }
 
 void PlannerBase::set_hints(OcpProblem& problem, const OcpSolution& start) const {
@@ -272,13 +281,23 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
     return a;
   };
 
+  // The soft problem: every collision and track row gets a slack (ocp_problem.hpp).
+  auto soften = [](OcpProblem& p) {
+    for (auto& c : p.collisions) c.soft = true;
+    for (auto& a : p.agents) a.soft_track = true;
+  };
+  if (built.relaxed_start) soften(built.problem);
   Attempt first = attempt(built.problem, settings);
   Attempt* used = &first;
   std::optional<Attempt> second;
+  // Out of iterations counts too (a pack's infeasibility often shows as a slow restoration);
+  // out of time does not: the deadline has passed.
   const bool gave_up = first.report.outcome == SolveOutcome::infeasible ||
-                       first.report.outcome == SolveOutcome::failed;
-  if (!first.usable && gave_up && relax(built)) {
-    // The nominal problem failed; the relaxed one (see relax()) is solved cold.
+                       first.report.outcome == SolveOutcome::failed ||
+                       first.report.outcome == SolveOutcome::iteration_limit;
+  if (!first.usable && gave_up && !built.relaxed_start) {
+    // The nominal problem failed (a pack can leave it infeasible): solve the soft one, cold.
+    soften(built.problem);
     SolveSettings ss = settings;
     ss.warm = false;
     second = attempt(built.problem, ss);
@@ -287,7 +306,8 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
 
   PlanResult result;
   result.ego = ego_;
-  result.solver_status = first.report.status;
+  result.solver_status = used->report.status;
+  result.retried = second.has_value();
   result.iterations = first.report.iterations + (second ? second->report.iterations : 0);
   result.constraint_violation = used->report.constraint_violation;
   result.plans.assign(setup_.agents.size(), std::nullopt);
@@ -313,7 +333,9 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
     for (const auto& part : sol.agents) result.plans[part.id] = Trajectory{part.x, part.u};
     warm_ = sol;
     result.status = *used->usable;
-    const bool relaxed = built.relaxed_start || used != &first;
+    // Flagged when the snapshot violated a constraint or the plan needed a slack. A soft solve
+    // with every slack at zero is a solution of the nominal problem: solved (retried says how).
+    const bool relaxed = built.relaxed_start || used->tnlp->max_slack() > 1e-6;
     if (relaxed && result.status == PlanStatus::solved) result.status = PlanStatus::solved_relaxed;
   } else {
     warm_.reset();  // a failed iterate is a poor start: the next solve is cold

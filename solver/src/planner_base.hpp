@@ -28,21 +28,21 @@ class PlannerBase : public Planner {
     OcpProblem problem;
     int ego_k = 0;  // index of the ego in problem.agents
     std::vector<std::vector<Eigen::Vector2d>> predicted;
-    double alpha = 0;            // Algorithm 1's choice (RAPID)
-    bool relaxed_start = false;  // some separation is already violated: relaxed from the start
+    double alpha = 0;  // Algorithm 1's choice (RAPID)
+    // The snapshot violates a constraint (overlap, off the track): the hard problem cannot be
+    // met and the soft one is solved straight away.
+    bool relaxed_start = false;
   };
   virtual Built build(const PlanRequest& request) = 0;
-  // A second, relaxed problem after the nominal one failed; false: none.
-  virtual bool relax(Built& built) { return false; }
-  // The required separation at step t of a pair `d0` apart now: d_req, or, when d0 < d_req (the
-  // snapshot already violates it), growing back from d0 at recovery_separation_rate. Sets
-  // *relaxed when d0 < d_min (a real overlap: the plan is then flagged solved_relaxed).
-  double required_distance(double d0, int t, bool* relaxed) const;
+  // A collision row between two agents `d0` apart now (d_min + safety_margin); sets *overlap
+  // when d0 < d_min (the snapshot violates it).
+  OcpCollision collision(int a, Other b, int t, double d0, bool* overlap) const;
   // Called after a solve that produced a usable joint solution (for the certificate).
   virtual void after_solve(const PlanRequest& request, const Built& built,
                            const OcpSolution& solution, PlanResult& result) {}
 
-  OcpAgent make_agent(int race_index, const Eigen::VectorXd& x0) const;
+  // `relaxed` is set when the agent is already closer to an edge than its radius.
+  OcpAgent make_agent(int race_index, const Eigen::VectorXd& x0, bool* relaxed) const;
   // Positions of agent j predicted at constant velocity (finite differences of its observed
   // positions when the previous snapshot is recent, else the state's own speed and heading).
   std::vector<Eigen::Vector2d> predict(int j, const PlanRequest& request) const;

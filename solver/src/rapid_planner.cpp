@@ -36,7 +36,7 @@ class RapidPlanner final : public PlannerBase {
     for (size_t i = 0; i < r.states.size(); ++i) {
       if (!r.states[i]) continue;
       if (static_cast<int>(i) == ego_) b.ego_k = static_cast<int>(p.agents.size());
-      p.agents.push_back(make_agent(static_cast<int>(i), *r.states[i]));
+      p.agents.push_back(make_agent(static_cast<int>(i), *r.states[i], &b.relaxed_start));
       now.emplace_back((*r.states[i])[0], (*r.states[i])[1]);
       if (static_cast<int>(i) != ego_) b.predicted.push_back(predict(static_cast<int>(i), r));
     }
@@ -55,7 +55,7 @@ class RapidPlanner final : public PlannerBase {
         const Eigen::VectorXd& xc = p.agents[c].x0;
         const double d0 = std::hypot(xa[0] - xc[0], xa[1] - xc[1]);
         for (int t = first; t <= p.T; ++t)
-          p.collisions.push_back({a, {false, c}, t, required_distance(d0, t, &b.relaxed_start)});
+          p.collisions.push_back(collision(a, {false, c}, t, d0, &b.relaxed_start));
       }
     }
     return b;

@@ -16,13 +16,12 @@ class ReactivePlanner final : public PlannerBase {
 
  private:
   Built build(const PlanRequest& r) override {
-    behind_.clear();
     Built b;
     OcpProblem& p = b.problem;
     const PlannerOptions& o = setup_.options;
     p.T = o.horizon;
     p.dt = o.dt;
-    p.agents.push_back(make_agent(ego_, *r.states[ego_]));
+    p.agents.push_back(make_agent(ego_, *r.states[ego_], &b.relaxed_start));
     const int first = std::max(1, models_[ego_]->position_lag());
     for (size_t j = 0; j < r.states.size(); ++j) {
       if (!r.states[j] || static_cast<int>(j) == ego_) continue;
@@ -33,30 +32,11 @@ class ReactivePlanner final : public PlannerBase {
       const double d0 =
           (b.predicted.back()[0] - Eigen::Vector2d((*r.states[ego_])[0], (*r.states[ego_])[1]))
               .norm();
-      if (s_[j] && s_[ego_] && *s_[j] < *s_[ego_]) behind_.push_back(idx);
       for (int t = first; t <= p.T; ++t)
-        p.collisions.push_back({0, {true, idx}, t, required_distance(d0, t, &b.relaxed_start)});
+        p.collisions.push_back(collision(0, {true, idx}, t, d0, &b.relaxed_start));
     }
     return b;
   }
-
-  // The nominal problem failed: drop the constraints against agents behind the ego. A constant-
-  // velocity prediction of a follower can run into the ego whatever the ego does; avoiding the
-  // one ahead is the follower's job (the usual racing rule), so the ego plans on.
-  bool relax(Built& b) override {
-    if (behind_.empty()) return false;
-    auto& c = b.problem.collisions;
-    c.erase(std::remove_if(c.begin(), c.end(),
-                           [&](const OcpCollision& k) {
-                             return std::find(behind_.begin(), behind_.end(), k.b.index) !=
-                                    behind_.end();
-                           }),
-            c.end());
-    behind_.clear();
-    return true;
-  }
-
-  std::vector<int> behind_;  // obstacle indices of agents behind the ego (this request)
 };
 
 }  // namespace

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "fallback.hpp"
 #include "rapid/solver/builtin_tracks.hpp"
 #include "rapid/solver/dynamics.hpp"
 #include "rapid/solver/planner.hpp"
@@ -258,8 +259,8 @@ bool near(double a, double b, double tol) {
 }
 
 bool is_fallback_status(PlanStatus s) {
-  return s == PlanStatus::fallback_shifted || s == PlanStatus::fallback_brake ||
-         s == PlanStatus::fallback_iterate;
+  return s == PlanStatus::solved_relaxed || s == PlanStatus::fallback_shifted ||
+         s == PlanStatus::fallback_brake || s == PlanStatus::fallback_iterate;
 }
 
 }  // namespace
@@ -709,7 +710,9 @@ TEST_CASE("max_iterations = 1 gives a fallback with reason iteration_limit") {
     CHECK(res->fallback);
     CHECK(is_fallback_status(res->status));
     CHECK(res->reason == FallbackReason::iteration_limit);
-    CHECK(res->iterations <= 1);
+    // Out of iterations, the soft problem is tried once more under the same cap.
+    CHECK(res->retried);
+    CHECK(res->iterations <= 2);
     REQUIRE(res->plans[0].has_value());
     check_consistent(*res->plans[0], *r.states[0], setup.agents[0], setup.options);
     if (res->status == PlanStatus::fallback_iterate) CHECK(res->plan_violation <= kTol);
@@ -754,15 +757,9 @@ TEST_CASE("after warm solves a cut-short solve falls back on the previous plan, 
   }
 }
 
-// BUG (planner.cpp, PlannerBase::plan): a request's deadline_ms is only checked to be finite and
-// >= 0 (PlannerOptions::validate caps the option at 60000 ms), then turned into
-// t0 + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000)). From about 9.2e12 ms the
-// conversion to steady_clock's nanoseconds overflows int64 (undefined behaviour; in practice it
-// wraps into the past), so a very generous budget times out at once: fallback_brake with reason
-// time_limit. Expected: either an Error on field "deadline_ms" (same range as the option) or a
-// normal solve.
-TEST_CASE("a huge request deadline is a long budget, not an instant time limit" *
-          doctest::may_fail()) {
+// A request's deadline_ms was once only checked to be finite and >= 0; 1e13 ms then overflowed
+// the steady_clock arithmetic and timed out at once. It is now held to the option's range.
+TEST_CASE("a huge request deadline is a long budget, not an instant time limit") {
   RaceSetup setup = setup_of("oval", 2);
   const Track& track = *setup.track;
   for (PlannerKind kind : kKinds) {
@@ -783,63 +780,64 @@ TEST_CASE("a huge request deadline is a long budget, not an instant time limit" 
 // ---------------------------------------------------------------------------------------------
 // 6. The brake fallback
 
+TEST_CASE("an agent beyond an edge gets a flagged plan that steers it back (soft margins)") {
+  RaceSetup setup = setup_of("oval", 2);
+  const Track& track = *setup.track;
+  const double e = track.width_left(2.0) + 0.1;
+  const PlanRequest r = request_of({car(track, 2.0, e, 1.0), car(track, -3.0, 0.0, 1.0)});
+  for (PlannerKind kind : kKinds) {
+    const std::string name = to_string(kind);
+    CAPTURE(name);
+    auto res = planner_of(kind, setup, 0)->plan(r);
+    REQUIRE(res.ok());
+    CHECK(res->status == PlanStatus::solved_relaxed);
+    CHECK(res->fallback);
+    CHECK(res->reason == FallbackReason::infeasible_start);
+    const Trajectory& plan = *res->plans[0];
+    check_consistent(plan, *r.states[0], setup.agents[0], setup.options);
+    const TrackFrame end = track.project(plan.states.back()[0], plan.states.back()[1], 2.0);
+    CHECK(end.e < e - 0.01);         // heading back onto the asphalt
+    CHECK(res->plan_violation > 0);  // and honest about still being off it
+  }
+}
+
+// The brake plan itself (the last resort when nothing else is usable).
 TEST_CASE("the brake fallback decelerates at a_min down to v_min") {
   RaceSetup setup = setup_of("oval", 2);
   const Track& track = *setup.track;
+  auto model = make_dynamics(ModelKind::dubins);
   for (double v_min : {0.0, 0.5}) {
     CAPTURE(v_min);
-    RaceSetup s = setup;
-    s.agents[0].limits.v_min = v_min;
-    // 0.1 m beyond the left edge on a fresh planner: the track constraint cannot hold at t = 2,
-    // there is no previous plan to shift and no feasible iterate, so it brakes.
-    const double e = track.width_left(2.0) + 0.1;
-    const PlanRequest r = request_of({car(track, 2.0, e, 1.0), car(track, -3.0, 0.0, 1.0)});
-    for (PlannerKind kind : kKinds) {
-      const std::string name = to_string(kind);
-      CAPTURE(name);
-      auto p = planner_of(kind, s, 0);
-      auto res = p->plan(r);
-      REQUIRE(res.ok());
-      REQUIRE(res->status == PlanStatus::fallback_brake);
-      CHECK(res->fallback);
-      CHECK(res->reason == FallbackReason::infeasible_start);
-      const Trajectory& plan = *res->plans[0];
-      check_consistent(plan, *r.states[0], s.agents[0], s.options);
-      const AgentLimits& lim = s.agents[0].limits;
-      for (size_t t = 0; t + 1 < plan.states.size(); ++t) {
-        CAPTURE(t);
-        const double v = plan.states[t][2], vn = plan.states[t + 1][2];
-        CHECK(vn <= v);
-        CHECK(vn >= lim.v_min - 1e-12);
-        // Full braking while a whole step of it stays above v_min.
-        if (v + lim.a_min * s.options.dt >= lim.v_min) CHECK(plan.controls[t][0] == lim.a_min);
-      }
-      CHECK(near(plan.states.back()[2], lim.v_min, 1e-12));
+    AgentLimits lim = setup.agents[0].limits;
+    lim.v_min = v_min;
+    const Eigen::VectorXd x0 = car(track, 2.0, 0.3, 1.0);
+    const Trajectory plan =
+        detail::brake_plan(track, *model, lim, x0, 2.0, setup.options.horizon, setup.options.dt);
+    AgentSpec spec = setup.agents[0];
+    spec.limits = lim;
+    check_consistent(plan, x0, spec, setup.options);
+    for (size_t t = 0; t + 1 < plan.states.size(); ++t) {
+      CAPTURE(t);
+      const double v = plan.states[t][2], vn = plan.states[t + 1][2];
+      CHECK(vn <= v);
+      CHECK(vn >= lim.v_min - 1e-12);
+      // Full braking while a whole step of it stays above v_min.
+      if (v + lim.a_min * setup.options.dt >= lim.v_min) CHECK(plan.controls[t][0] == lim.a_min);
     }
+    CHECK(near(plan.states.back()[2], lim.v_min, 1e-12));
   }
 }
 
 TEST_CASE("the brake fallback of a quadrotor hovers in place") {
   RaceSetup setup = setup_of("oval", 2, ModelKind::quadrotor);
-  // 0.1 m beyond the edge and slow (0.05 m a step): it cannot be back inside by t = 1.
-  for (auto& a : setup.agents) a.limits.v_max = 0.5;
   const Track& track = *setup.track;
-  const double e = track.width_left(2.0) + 0.1;
-  const PlanRequest r = request_of({quad(track, 2.0, e), quad(track, -3.0, 0.0)});
-  for (PlannerKind kind : kKinds) {
-    const std::string name = to_string(kind);
-    CAPTURE(name);
-    auto p = planner_of(kind, setup, 0);
-    auto res = p->plan(r);
-    REQUIRE(res.ok());
-    REQUIRE(res->status == PlanStatus::fallback_brake);
-    CHECK(res->fallback);
-    CHECK(res->reason == FallbackReason::infeasible_start);
-    REQUIRE(res->plans[0].has_value());
-    check_consistent(*res->plans[0], *r.states[0], setup.agents[0], setup.options);
-    for (const auto& u : res->plans[0]->controls) CHECK(u.cwiseAbs().maxCoeff() == 0.0);
-    for (const auto& x : res->plans[0]->states) CHECK(same_bits(x, *r.states[0]));
-  }
+  auto model = make_dynamics(ModelKind::quadrotor);
+  const Eigen::VectorXd x0 = quad(track, 2.0, 0.2);
+  const Trajectory plan = detail::brake_plan(track, *model, setup.agents[0].limits, x0, 2.0,
+                                             setup.options.horizon, setup.options.dt);
+  check_consistent(plan, x0, setup.agents[0], setup.options);
+  for (const auto& u : plan.controls) CHECK(u.cwiseAbs().maxCoeff() == 0.0);
+  for (const auto& x : plan.states) CHECK(same_bits(x, x0));
 }
 
 // ---------------------------------------------------------------------------------------------

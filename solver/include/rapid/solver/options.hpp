@@ -15,10 +15,6 @@ struct PlannerOptions {
   // of the others is never exactly what they do, and plans that touch d_min exactly (the
   // attraction term pushes them there) would dip below it in closed loop (measured: 0.28 m).
   double safety_margin = 0.05;  // [m]
-  // When a snapshot already has two agents closer than d_min + safety_margin (an overlap), the
-  // separation required at step t grows back from the current distance at this rate instead, so
-  // the plan separates them rather than being infeasible (and braking forever) [m/s].
-  double recovery_separation_rate = 1.0;
 
   // Algorithm 1 (adaptive aggressiveness): alpha = alpha_inactive when
   //   sum_i d(x_ego, x_i)^2 > (N - 1) * active_threshold_m2, else alpha_active.

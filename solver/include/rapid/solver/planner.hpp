@@ -38,10 +38,10 @@ struct PlanRequest {
 
 enum class PlanStatus {
   solved,  // Ipopt converged (tol or acceptable level); the plan is its solution
-  // A relaxed problem was solved: the snapshot already violated a separation (agents closer than
-  // required: the required distance then grows back from the current one, see
-  // PlannerOptions::recovery_separation_rate), or the nominal problem failed and the planner's
-  // relaxation solved (reactive MPC: constraints against agents behind the ego dropped).
+  // The soft problem was solved (every collision and track row with a slack priced far above
+  // progress: the plan that violates least), because the snapshot already violated a
+  // constraint (an overlap, an agent off the track) or because the nominal problem failed; the
+  // plan still violates a nominal constraint, or the snapshot did.
   solved_relaxed,
   fallback_iterate,  // the solve stopped early (deadline, iterations) at a feasible iterate
   fallback_shifted,  // the previous plan shifted one step, re-simulated and still feasible
@@ -99,7 +99,9 @@ struct PlanResult {
   PlanStatus status = PlanStatus::solved;
   FallbackReason reason = FallbackReason::none;
   bool fallback = false;      // status != solved
-  std::string solver_status;  // Ipopt's own status of this step's solve
+  std::string solver_status;  // Ipopt's own status of the solve whose plan came back
+  // The nominal problem failed and the soft one was solved after it (iterations count both).
+  bool retried = false;
   int iterations = 0;
   double constraint_violation = 0;  // of the solver's final iterate (unscaled, max norm)
   double plan_violation = 0;        // of the returned plan, by our own check (0: safe)

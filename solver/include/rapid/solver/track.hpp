@@ -22,14 +22,15 @@
 namespace rapid::solver {
 
 struct TrackPoint {
-  double x = 0, y = 0;   // centerline point [m]
-  double w_right = 0;    // half-width to the right edge [m], > 0
-  double w_left = 0;     // half-width to the left edge [m], > 0
+  double x = 0, y = 0;  // centerline point [m]
+  double w_right = 0;   // half-width to the right edge [m], > 0
+  double w_left = 0;    // half-width to the left edge [m], > 0
 };
 
 struct TrackSpec {
   std::string name;
-  std::vector<TrackPoint> points;  // in driving order; for a closed track the first point is not repeated
+  std::vector<TrackPoint>
+      points;  // in driving order; for a closed track the first point is not repeated
   bool closed = false;
   // Start line as arc length along the centerline. Default: open track: kDefaultOpenStartOffset
   // after the first point (room for a grid behind it); closed track: 0.
@@ -44,25 +45,25 @@ inline constexpr double kDefaultOpenStartOffset = 3.0;
 
 // Projection of a point onto the centerline, with exact derivatives with respect to (x, y).
 struct TrackFrame {
-  double s = 0;              // unwrapped arc length of the closest centerline point
-  double e = 0;              // signed lateral offset, + left
-  double w_left = 0;         // w_left(s)
-  double w_right = 0;        // w_right(s)
-  Eigen::Vector2d ds_dp;     // gradient of s(x, y)
-  Eigen::Matrix2d d2s_dp2;   // Hessian of s(x, y)
-  Eigen::Vector2d de_dp;     // gradient of e(x, y)
-  Eigen::Matrix2d d2e_dp2;   // Hessian of e(x, y)
+  double s = 0;                     // unwrapped arc length of the closest centerline point
+  double e = 0;                     // signed lateral offset, + left
+  double w_left = 0;                // w_left(s)
+  double w_right = 0;               // w_right(s)
+  Eigen::Vector2d ds_dp;            // gradient of s(x, y)
+  Eigen::Matrix2d d2s_dp2;          // Hessian of s(x, y)
+  Eigen::Vector2d de_dp;            // gradient of e(x, y)
+  Eigen::Matrix2d d2e_dp2;          // Hessian of e(x, y)
   double dwl_ds = 0, d2wl_ds2 = 0;  // derivatives of w_left with respect to s
   double dwr_ds = 0, d2wr_ds2 = 0;  // derivatives of w_right with respect to s
-  bool converged = true;     // false if the local projection failed (point far off the track)
+  bool converged = true;  // false if the local projection failed (point far off the track)
 };
 
 // A place where the projection is not unique: the centerline's radius of curvature is below the
 // half-width on the inside of the turn plus the agent radius.
 struct CurvatureIssue {
-  double s = 0;               // where [m]
-  double radius = 0;          // radius of curvature there [m]
-  double required = 0;        // inside half-width + agent radius [m]
+  double s = 0;         // where [m]
+  double radius = 0;    // radius of curvature there [m]
+  double required = 0;  // inside half-width + agent radius [m]
 };
 
 struct BoundingBox {
@@ -78,9 +79,9 @@ class Track {
   const std::string& name() const;
   const TrackSpec& spec() const;
   bool closed() const;
-  double length() const;     // one lap of the centerline [m]
-  double start_s() const;    // start line [m]
-  double finish_s() const;   // finish line, unwrapped: closed tracks start_s + laps * length
+  double length() const;    // one lap of the centerline [m]
+  double start_s() const;   // start line [m]
+  double finish_s() const;  // finish line, unwrapped: closed tracks start_s + laps * length
   int laps() const;
 
   // Geometry at an (unwrapped) arc length.
