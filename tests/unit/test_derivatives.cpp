@@ -347,6 +347,12 @@ std::vector<Component> all_components(std::mt19937_64& rng) {
   list.push_back(
       ocp_component("rapid-joint-mixed",
                     joint_problem("narrow", {ModelKind::quadrotor, ModelKind::dubins}, 0.1), rng));
+  {
+    auto soft = joint_problem("hairpin", {ModelKind::dubins, ModelKind::dubins}, 0.1);
+    for (auto& c : soft->problem.collisions) c.soft = true;
+    for (auto& a : soft->problem.agents) a.soft_track = true;
+    list.push_back(ocp_component("soft-rows-with-slacks", soft, rng));
+  }
   list.push_back(ocp_component("reactive-obstacles", single_with_obstacles(0.0, false), rng));
   list.push_back(
       ocp_component("best-response-attraction", single_with_obstacles(0.15, false), rng));
