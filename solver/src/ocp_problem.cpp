@@ -124,6 +124,14 @@ OcpSolution shift_solution(const OcpSolution& previous, const OcpProblem& next) 
       }
       if (c.t == T) out.collisions.push_back(c);
     }
+    for (const auto& h : previous.half_planes) {
+      if (h.t >= 2) {
+        auto moved = h;
+        moved.t = h.t - 1;
+        out.half_planes.push_back(moved);
+      }
+      if (h.t == T) out.half_planes.push_back(h);
+    }
   }
   return out;
 }

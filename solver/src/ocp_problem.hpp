@@ -16,6 +16,7 @@
 //   track      w_left(s(p)) - e(p) >= r_k,  w_right(s(p)) + e(p) >= r_k    k, t = lag_k..T
 //   speed      vx^2 + vy^2 <= v_max^2 (quadrotor only)      k, t = 0..T-1
 //   collisions |p_a,t - p_b,t|^2 >= d_min^2                 as listed (b an agent or an obstacle)
+//   half-planes n^T p_a,t >= b                               as listed (linearised collisions)
 // Objective: sum_k -w_k s(p^k_T) + sum pair_costs weight * |p_a,t - p_b,t|^2
 //            + sum linear_costs c^T p_a,t + soft_penalty * sum of slacks.
 // Soft rows (soft track margins, soft collisions) each own one slack variable sigma >= 0, placed
@@ -70,6 +71,17 @@ struct OcpCollision {
   bool soft = false;  // |p_a - p_b|^2 + sigma >= d_min^2, sigma >= 0 priced at soft_penalty
 };
 
+// Linearised collision avoidance (SE-IBR): n^T p_a,t >= b, with n the unit vector from the other
+// agent's position to a's previous one, so the row is d_min measured along n.
+struct OcpHalfPlane {
+  int a = 0;
+  int t = 0;
+  int other_id = 0;  // race index of the agent it keeps a away from (warm-start key)
+  Eigen::Vector2d n = Eigen::Vector2d::UnitX();
+  double b = 0;
+  bool soft = false;
+};
+
 struct OcpLinearCost {
   int a = 0;
   int t = 0;
@@ -85,6 +97,7 @@ struct OcpProblem {
   std::vector<OcpPairCost> pair_costs;
   std::vector<OcpCollision> collisions;
   std::vector<OcpLinearCost> linear_costs;
+  std::vector<OcpHalfPlane> half_planes;
   // Price of a soft row's slack in the objective (progress metres per unit of the row: m for
   // track margins, m^2 for collisions). Far above any multiplier of these rows in practice, so
   // the slacks are zero whenever the hard problem is feasible (an exact penalty).
@@ -113,6 +126,11 @@ struct OcpSolution {
     double lambda = 0;
   };
   std::vector<CollisionPart> collisions;
+  struct HalfPlanePart {
+    int a_id = 0, other_id = 0, t = 0;
+    double lambda = 0;  // Ipopt's multiplier (<= 0 when active: the row is a lower bound)
+  };
+  std::vector<HalfPlanePart> half_planes;
   bool has_duals = false;
 
   const AgentPart* find(int id) const {

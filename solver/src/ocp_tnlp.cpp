@@ -56,6 +56,8 @@ OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
   }
   coll_row_ = row;
   row += static_cast<int>(problem_.collisions.size());
+  half_row_ = row;
+  row += static_cast<int>(problem_.half_planes.size());
   n_ = offset;
   m_ = row;
   for (size_t k = 0; k < problem_.agents.size(); ++k) {
@@ -66,6 +68,8 @@ OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
   }
   for (size_t q = 0; q < problem_.collisions.size(); ++q)
     if (problem_.collisions[q].soft) soft_rows_.push_back(coll_row_ + static_cast<int>(q));
+  for (size_t q = 0; q < problem_.half_planes.size(); ++q)
+    if (problem_.half_planes[q].soft) soft_rows_.push_back(half_row_ + static_cast<int>(q));
   frames_.resize(problem_.agents.size() * (T + 1));
   int scratch = 0;
   for (const auto& a : problem_.agents) {
@@ -149,6 +153,12 @@ void OcpTnlp::build_structure() {
     }
   }
 
+  for (size_t q = 0; q < problem_.half_planes.size(); ++q) {
+    for (int c = 0; c < 2; ++c) {
+      jac_rows_.push_back(half_row_ + q);
+      jac_cols_.push_back(xidx(problem_.half_planes[q].a, problem_.half_planes[q].t, c));
+    }
+  }
   for (size_t k = 0; k < soft_rows_.size(); ++k) {
     jac_rows_.push_back(soft_rows_[k]);
     jac_cols_.push_back(n_ + static_cast<int>(k));
@@ -283,6 +293,10 @@ bool OcpTnlp::get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number
     g_l[coll_row_ + q] = d * d;
     g_u[coll_row_ + q] = kInf;
   }
+  for (size_t q = 0; q < problem_.half_planes.size(); ++q) {
+    g_l[half_row_ + q] = problem_.half_planes[q].b;
+    g_u[half_row_ + q] = kInf;
+  }
   for (size_t k = 0; k < soft_rows_.size(); ++k) x_l[n_ + k] = 0.0;
   (void)m;
   return true;
@@ -356,6 +370,16 @@ void OcpTnlp::pack(const OcpSolution& s, double* x, double* zl, double* zu, doub
         }
       }
     }
+    for (size_t q = 0; q < problem_.half_planes.size(); ++q) {
+      const OcpHalfPlane& h = problem_.half_planes[q];
+      const int a_id = problem_.agents[h.a].id;
+      for (const auto& sh : s.half_planes) {
+        if (sh.t == h.t && sh.a_id == a_id && sh.other_id == h.other_id) {
+          lambda[half_row_ + q] = sh.lambda;
+          break;
+        }
+      }
+    }
   }
 }
 
@@ -415,6 +439,11 @@ OcpSolution OcpTnlp::unpack(const double* x, const double* zl, const double* zu,
     cp.t = cl.t;
     cp.lambda = s.has_duals ? lambda[coll_row_ + q] : 0.0;
     s.collisions.push_back(cp);
+  }
+  for (size_t q = 0; q < problem_.half_planes.size(); ++q) {
+    const OcpHalfPlane& h = problem_.half_planes[q];
+    s.half_planes.push_back(
+        {problem_.agents[h.a].id, h.other_id, h.t, s.has_duals ? lambda[half_row_ + q] : 0.0});
   }
   return s;
 }
@@ -506,6 +535,10 @@ bool OcpTnlp::eval_g(Index n, const Number* x, bool new_x, Index m, Number* g) {
     const OcpCollision& cl = problem_.collisions[q];
     g[coll_row_ + q] = (pos(x, cl.a, cl.t) - other_pos(x, cl.b, cl.t)).squaredNorm();
   }
+  for (size_t q = 0; q < problem_.half_planes.size(); ++q) {
+    const OcpHalfPlane& h = problem_.half_planes[q];
+    g[half_row_ + q] = h.n.dot(pos(x, h.a, h.t));
+  }
   for (size_t k = 0; k < soft_rows_.size(); ++k) g[soft_rows_[k]] += x[n_ + k];
   return true;
 }
@@ -565,6 +598,10 @@ bool OcpTnlp::eval_jac_g(Index n, const Number* x, bool new_x, Index m, Index ne
       *v++ = -2 * d[0];
       *v++ = -2 * d[1];
     }
+  }
+  for (const auto& h : problem_.half_planes) {
+    *v++ = h.n[0];
+    *v++ = h.n[1];
   }
   for (size_t k = 0; k < soft_rows_.size(); ++k) *v++ = 1.0;
   return v - values == nele_jac;

@@ -235,6 +235,95 @@ void PlannerBase::set_hints(OcpProblem& problem, const OcpSolution& start) const
   }
 }
 
+PlannerBase::Solved PlannerBase::solve_problem(OcpProblem& problem, const OcpSolution& start,
+                                               const SolveSettings& settings, bool relaxed_start,
+                                               Soften soften_mode) {
+  // A solve's plan is usable when it converged, or when it stopped early (deadline, iteration
+  // cap) at an iterate that satisfies every constraint.
+  auto attempt = [&](const SolveSettings& ss, Solved& out) {
+    out.tnlp = new OcpTnlp(problem);
+    out.tnlp->set_start(start);
+    out.report = runner_.solve(out.tnlp, ss);
+    out.usable.reset();
+    if (!out.tnlp->finalized()) return;
+    if (out.report.ok()) {
+      out.usable = PlanStatus::solved;
+    } else {
+      std::vector<double> x(out.tnlp->num_variables()), zl(x.size()), zu(x.size()),
+          lam(out.tnlp->num_constraints());
+      out.tnlp->pack(out.tnlp->solution(), x.data(), zl.data(), zu.data(), lam.data());
+      if (out.tnlp->violation(x.data()) <= 1e-6) out.usable = PlanStatus::fallback_iterate;
+    }
+  };
+  // The soft problem: rows get slacks (ocp_problem.hpp); collisions too unless told otherwise.
+  auto soften = [&] {
+    for (auto& a : problem.agents) a.soft_track = true;
+    if (soften_mode == Soften::all) {
+      for (auto& c : problem.collisions) c.soft = true;
+      for (auto& h : problem.half_planes) h.soft = true;
+    }
+  };
+  Solved first;
+  if (relaxed_start) soften();
+  attempt(settings, first);
+  first.first_report = first.report;
+  first.iterations = first.report.iterations;
+  // Out of iterations counts too (a pack's infeasibility often shows as a slow restoration);
+  // out of time does not: the deadline has passed.
+  const bool gave_up = first.report.outcome == SolveOutcome::infeasible ||
+                       first.report.outcome == SolveOutcome::failed ||
+                       first.report.outcome == SolveOutcome::iteration_limit;
+  if (first.usable || !gave_up || relaxed_start) return first;
+  // The nominal problem failed (a pack can leave it infeasible): solve the soft one, cold.
+  soften();
+  SolveSettings ss = settings;
+  ss.warm = false;
+  Solved second;
+  attempt(ss, second);
+  second.retried = true;
+  second.first_report = first.report;
+  second.iterations = first.iterations + second.report.iterations;
+  if (second.usable) return second;
+  first.retried = true;
+  first.iterations = second.iterations;
+  return first;
+}
+
+PlannerBase::StepSolve PlannerBase::solve_step(const PlanRequest& request,
+                                               const SolveSettings& base) {
+  const PlannerOptions& opt = setup_.options;
+  StepSolve step;
+  step.built = build(request);
+  Built& built = step.built;
+  built.problem.track = setup_.track.get();
+  const bool warm = opt.warm_start && warm_.has_value();
+  OcpSolution start = shift_solution(warm ? *warm_ : OcpSolution{}, built.problem);
+  set_hints(built.problem, start);
+  SolveSettings settings = base;
+  settings.warm = warm && start.has_duals;
+  Solved solved = solve_problem(built.problem, start, settings, built.relaxed_start, Soften::all);
+  step.first_report = solved.first_report;
+  step.report = solved.report;
+  step.iterations = solved.iterations;
+  step.retried = solved.retried;
+  step.plans.assign(setup_.agents.size(), std::nullopt);
+  if (solved.usable) {
+    const OcpSolution& sol = solved.tnlp->solution();
+    for (const auto& part : sol.agents) step.plans[part.id] = Trajectory{part.x, part.u};
+    warm_ = sol;
+    step.solution = sol;
+    step.usable = *solved.usable;
+    // Flagged when the snapshot violated a constraint or the plan needed a slack. A soft solve
+    // with every slack at zero is a solution of the nominal problem: solved (retried says how).
+    if ((built.relaxed_start || solved.tnlp->max_slack() > 1e-6) &&
+        step.usable == PlanStatus::solved)
+      step.usable = PlanStatus::solved_relaxed;
+  } else {
+    warm_.reset();  // a failed iterate is a poor start: the next solve is cold
+  }
+  return step;
+}
+
 Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   const auto t0 = std::chrono::steady_clock::now();
   if (Status s = validate_request(request); !s) return s.error();
@@ -242,75 +331,23 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   const PlannerOptions& opt = setup_.options;
   const Track& track = *setup_.track;
 
-  Built built = build(request);
-  built.problem.track = &track;
-  const bool warm = opt.warm_start && warm_.has_value();
-  OcpSolution start = shift_solution(warm ? *warm_ : OcpSolution{}, built.problem);
-  set_hints(built.problem, start);
-
   SolveSettings settings;
-  settings.warm = warm && start.has_duals;
   settings.max_iterations = request.max_iterations.value_or(opt.max_iterations);
   settings.tolerance = opt.tolerance;
   const double deadline_ms = request.deadline_ms.value_or(opt.deadline_ms);
   if (deadline_ms > 0) {
     settings.deadline = t0 + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000));
   }
-
-  // A solve's plan is usable when it converged, or when it stopped early (deadline, iteration
-  // cap) at an iterate that satisfies every constraint.
-  struct Attempt {
-    Ipopt::SmartPtr<OcpTnlp> tnlp;
-    SolveReport report;
-    std::optional<PlanStatus> usable;
-  };
-  auto attempt = [&](const OcpProblem& problem, const SolveSettings& ss) {
-    Attempt a;
-    a.tnlp = new OcpTnlp(problem);
-    a.tnlp->set_start(start);
-    a.report = runner_.solve(a.tnlp, ss);
-    if (!a.tnlp->finalized()) return a;
-    if (a.report.ok()) {
-      a.usable = PlanStatus::solved;
-    } else {
-      std::vector<double> x(a.tnlp->num_variables()), zl(x.size()), zu(x.size()),
-          lam(a.tnlp->num_constraints());
-      a.tnlp->pack(a.tnlp->solution(), x.data(), zl.data(), zu.data(), lam.data());
-      if (a.tnlp->violation(x.data()) <= 1e-6) a.usable = PlanStatus::fallback_iterate;
-    }
-    return a;
-  };
-
-  // The soft problem: every collision and track row gets a slack (ocp_problem.hpp).
-  auto soften = [](OcpProblem& p) {
-    for (auto& c : p.collisions) c.soft = true;
-    for (auto& a : p.agents) a.soft_track = true;
-  };
-  if (built.relaxed_start) soften(built.problem);
-  Attempt first = attempt(built.problem, settings);
-  Attempt* used = &first;
-  std::optional<Attempt> second;
-  // Out of iterations counts too (a pack's infeasibility often shows as a slow restoration);
-  // out of time does not: the deadline has passed.
-  const bool gave_up = first.report.outcome == SolveOutcome::infeasible ||
-                       first.report.outcome == SolveOutcome::failed ||
-                       first.report.outcome == SolveOutcome::iteration_limit;
-  if (!first.usable && gave_up && !built.relaxed_start) {
-    // The nominal problem failed (a pack can leave it infeasible): solve the soft one, cold.
-    soften(built.problem);
-    SolveSettings ss = settings;
-    ss.warm = false;
-    second = attempt(built.problem, ss);
-    if (second->usable) used = &*second;
-  }
+  StepSolve step = solve_step(request, settings);
+  const Built& built = step.built;
 
   PlanResult result;
   result.ego = ego_;
-  result.solver_status = used->report.status;
-  result.retried = second.has_value();
-  result.iterations = first.report.iterations + (second ? second->report.iterations : 0);
-  result.constraint_violation = used->report.constraint_violation;
-  result.plans.assign(setup_.agents.size(), std::nullopt);
+  result.solver_status = step.report.status;
+  result.retried = step.retried;
+  result.iterations = step.iterations;
+  result.constraint_violation = step.report.constraint_violation;
+  result.plans = step.plans;
   result.progress.assign(setup_.agents.size(), std::nullopt);
   for (size_t i = 0; i < setup_.agents.size(); ++i) {
     if (!s_[i]) continue;
@@ -327,18 +364,10 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   const AgentLimits& lim = setup_.agents[ego_].limits;
   const Dynamics& model = *models_[ego_];
   const double s0 = s_[ego_].value_or(0.0);
-  const bool usable = used->usable.has_value();
+  const bool usable = step.usable.has_value();
   if (usable) {
-    const OcpSolution& sol = used->tnlp->solution();
-    for (const auto& part : sol.agents) result.plans[part.id] = Trajectory{part.x, part.u};
-    warm_ = sol;
-    result.status = *used->usable;
-    // Flagged when the snapshot violated a constraint or the plan needed a slack. A soft solve
-    // with every slack at zero is a solution of the nominal problem: solved (retried says how).
-    const bool relaxed = built.relaxed_start || used->tnlp->max_slack() > 1e-6;
-    if (relaxed && result.status == PlanStatus::solved) result.status = PlanStatus::solved_relaxed;
+    result.status = *step.usable;
   } else {
-    warm_.reset();  // a failed iterate is a poor start: the next solve is cold
     std::optional<Trajectory> plan;
     if (last_plan_ && static_cast<int>(last_plan_->controls.size()) == opt.horizon) {
       Trajectory shifted = shifted_plan(track, model, lim, *last_plan_, x_ego, s0, opt.dt);
@@ -356,7 +385,7 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   }
   result.fallback = result.status != PlanStatus::solved;
   if (result.fallback) {
-    switch (first.report.outcome) {
+    switch (step.first_report.outcome) {
       case SolveOutcome::time_limit:
         result.reason = FallbackReason::time_limit;
         break;
@@ -400,8 +429,8 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   // solve_ms is the planning time; the certificate (on request) is timed on its own.
   result.solve_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  if (usable && used == &first && !built.relaxed_start)
-    after_solve(request, built, used->tnlp->solution(), result);
+  if (usable && step.solution && !step.retried && !built.relaxed_start)
+    after_solve(request, built, *step.solution, result);
   return result;
 }
 

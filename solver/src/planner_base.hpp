@@ -34,6 +34,35 @@ class PlannerBase : public Planner {
     bool relaxed_start = false;
   };
   virtual Built build(const PlanRequest& request) = 0;
+  // One step's solve: what plan() turns into a PlanResult. `plans` are race-indexed.
+  struct StepSolve {
+    Built built;
+    std::optional<PlanStatus> usable;  // solved, solved_relaxed, fallback_iterate; none: fallback
+    std::vector<std::optional<Trajectory>> plans;
+    std::optional<OcpSolution> solution;  // the joint solution (for the certificate)
+    SolveReport first_report;             // of the nominal attempt (why it failed)
+    SolveReport report;                   // of the attempt whose plan is used
+    int iterations = 0;
+    bool retried = false;
+  };
+  // Default: build() one problem, warm start from the previous solution, solve_problem().
+  virtual StepSolve solve_step(const PlanRequest& request, const SolveSettings& settings);
+
+  // Solves `problem` from `start`; when the snapshot violates a constraint (relaxed_start) or
+  // the nominal solve fails, the soft problem (slacks on track rows, and on collision rows unless
+  // soften is track_only) is solved, cold.
+  enum class Soften { all, track_only };
+  struct Solved {
+    Ipopt::SmartPtr<OcpTnlp> tnlp;
+    SolveReport report, first_report;
+    std::optional<PlanStatus> usable;
+    int iterations = 0;
+    bool retried = false;
+  };
+  Solved solve_problem(OcpProblem& problem, const OcpSolution& start, const SolveSettings& settings,
+                       bool relaxed_start, Soften soften);
+  void set_hints(OcpProblem& problem, const OcpSolution& start) const;
+
   // A collision row between two agents `d0` apart now (d_min + safety_margin); sets *overlap
   // when d0 < d_min (the snapshot violates it).
   OcpCollision collision(int a, Other b, int t, double d0, bool* overlap) const;
@@ -63,7 +92,6 @@ class PlannerBase : public Planner {
  private:
   Status validate_request(const PlanRequest& request) const;
   void update_progress(const PlanRequest& request);
-  void set_hints(OcpProblem& problem, const OcpSolution& start) const;
 };
 
 }  // namespace rapid::solver::detail

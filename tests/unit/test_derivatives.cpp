@@ -263,8 +263,19 @@ std::shared_ptr<OcpHolder> single_with_obstacles(double alpha, bool linear) {
     if (alpha > 0)
       for (int t = 1; t < p.T; ++t) p.pair_costs.push_back({0, {true, j - 1}, t, alpha});
   }
-  if (linear)
+  if (linear) {
     for (int t = 2; t <= p.T; ++t) p.linear_costs.push_back({0, t, Eigen::Vector2d(0.3, -0.2)});
+    for (int t = 2; t <= p.T; ++t) {
+      OcpHalfPlane h;
+      h.a = 0;
+      h.t = t;
+      h.other_id = 1;
+      h.n = Eigen::Vector2d(0.6, -0.8);
+      h.b = -5.0;
+      h.soft = t == p.T;
+      p.half_planes.push_back(h);
+    }
+  }
   return h;
 }
 
@@ -356,7 +367,8 @@ std::vector<Component> all_components(std::mt19937_64& rng) {
   list.push_back(ocp_component("reactive-obstacles", single_with_obstacles(0.0, false), rng));
   list.push_back(
       ocp_component("best-response-attraction", single_with_obstacles(0.15, false), rng));
-  list.push_back(ocp_component("linear-sensitivity-term", single_with_obstacles(0.0, true), rng));
+  list.push_back(
+      ocp_component("seibr-linear-term-and-half-planes", single_with_obstacles(0.0, true), rng));
   return list;
 }
 
