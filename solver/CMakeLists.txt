@@ -17,6 +17,7 @@ add_library(rapid_solver
   src/planner.cpp
   src/simulator.cpp
   src/stats.cpp
+  src/tournament.cpp
 )
 add_library(rapid::solver ALIAS rapid_solver)
 target_include_directories(rapid_solver PUBLIC include PRIVATE src)

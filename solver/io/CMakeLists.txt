@@ -3,6 +3,7 @@ add_library(rapid_io
   src/track_files.cpp
   src/svg.cpp
   src/race_log.cpp
+  src/tournament_json.cpp
 )
 add_library(rapid::io ALIAS rapid_io)
 target_include_directories(rapid_io PUBLIC include)

@@ -1,0 +1,404 @@
+#include "rapid/solver/tournament.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <utility>
+
+namespace rapid::solver {
+
+namespace {
+
+// Top 53 bits as a double in [0, 1): the same on every standard library (unlike
+// std::uniform_real_distribution), so a seed gives the same starts everywhere.
+double unit_draw(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
+
+double uniform(std::mt19937_64& rng, double lo, double hi) {
+  return lo + (hi - lo) * unit_draw(rng);
+}
+
+std::uint64_t splitmix64(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+Eigen::Vector2d place(const Track& track, double s, double e) {
+  return track.position(s) + e * track.normal(s);
+}
+
+// Usable lateral range at s for a body of `radius` (lo < 0 < hi when the track is wide enough).
+struct Lateral {
+  double lo = 0, hi = 0;
+};
+Lateral lateral_range(const Track& track, double s, double radius, double margin) {
+  return Lateral{-(track.width_right(s) - radius - margin), track.width_left(s) - radius - margin};
+}
+
+// Difference of two arc lengths, modulo the lap on closed tracks (in [-length/2, length/2)).
+double arc_difference(const Track& track, double a, double b) {
+  double d = a - b;
+  if (track.closed()) {
+    const double length = track.length();
+    d = std::fmod(d + 0.5 * length, length);
+    if (d < 0) d += length;
+    d -= 0.5 * length;
+  }
+  return d;
+}
+
+// A start at (s, e) is on the track where it was placed: the global projection finds it there
+// (not on another branch of the track) and it is inside the lateral bounds.
+bool placed_on_track(const Track& track, double s, double e, double radius, double margin) {
+  if (!track.closed() && s < kOpenTrackRoom) return false;
+  if (!track.closed() && s > track.length()) return false;
+  const Lateral range = lateral_range(track, s, radius, margin);
+  if (!(e >= range.lo && e <= range.hi)) return false;
+  const Eigen::Vector2d p = place(track, s, e);
+  const TrackFrame frame = track.locate(p.x(), p.y());
+  return frame.converged && std::abs(arc_difference(track, frame.s, s)) < 0.05 &&
+         std::abs(frame.e - e) < 0.05;
+}
+
+Eigen::VectorXd start_state(ModelKind model, const Eigen::Vector2d& p, double heading,
+                            double speed) {
+  if (model == ModelKind::dubins) {
+    Eigen::VectorXd x(4);
+    x << p.x(), p.y(), speed, heading;
+    return x;
+  }
+  Eigen::VectorXd x(6);
+  x << p.x(), p.y(), kGridAltitude, 0.0, 0.0, heading;
+  return x;
+}
+
+// The arc length gap g > 0 behind s_front at which a point at lateral offset e is `distance`
+// from p_front; nullopt if there is none within reach.
+std::optional<double> gap_for_distance(const Track& track, double s_front,
+                                       const Eigen::Vector2d& p_front, double e, double distance) {
+  auto excess = [&](double g) {
+    return (place(track, s_front - g, e) - p_front).norm() - distance;
+  };
+  double lo = 0.0;
+  if (excess(lo) >= 0) return std::nullopt;  // the lateral offset alone is already too far
+  double hi = 3.0 * distance;
+  if (excess(hi) <= 0) return std::nullopt;
+  for (int it = 0; it < 60; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (excess(mid) < 0 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+void check(std::vector<Error>& errors, bool ok, const std::string& field, const std::string& what) {
+  if (!ok) errors.push_back(make_error(ErrorCode::out_of_range, field + " " + what, field));
+}
+
+}  // namespace
+
+std::vector<double> default_speeds(ModelKind model, int agents) {
+  if (agents == 3) return {1.5, 1.65, 1.8};
+  if (agents == 2) {
+    return model == ModelKind::quadrotor ? std::vector<double>{1.5, 1.8}
+                                         : std::vector<double>{2.4, 2.5};
+  }
+  return std::vector<double>(std::max(agents, 0), default_limits(model).v_max);
+}
+
+std::vector<Error> validate(const TournamentOptions& o) {
+  std::vector<Error> errors = o.planner.validate();
+  check(errors, o.agents == 2 || o.agents == 3, "agents", "must be 2 or 3");
+  check(errors, o.starts >= 1 && o.starts <= 100000, "starts", "must be in [1, 100000]");
+  check(errors, o.max_steps >= 1, "max_steps", "must be >= 1");
+  check(errors, o.jobs >= 1 && o.jobs <= 256, "jobs", "must be in [1, 256]");
+  if (!o.v_max_by_position.empty()) {
+    check(errors, static_cast<int>(o.v_max_by_position.size()) == o.agents, "v_max_by_position",
+          "must list one speed per agent");
+    for (double v : o.v_max_by_position) {
+      check(errors, std::isfinite(v) && v > 0 && v <= 100, "v_max_by_position",
+            "speeds must be in (0, 100] m/s");
+    }
+  }
+  const StartSampling& s = o.sampling;
+  const bool finite = std::isfinite(s.leader_s_min) && std::isfinite(s.leader_s_max) &&
+                      std::isfinite(s.distance_min) && std::isfinite(s.distance_max) &&
+                      std::isfinite(s.lateral_margin) && std::isfinite(s.speed);
+  check(errors, finite, "sampling", "values must be finite");
+  check(errors, s.leader_s_min <= s.leader_s_max, "sampling.leader_s_max",
+        "must be >= leader_s_min");
+  check(errors, s.distance_min > 0 && s.distance_min <= s.distance_max, "sampling.distance_min",
+        "must be in (0, distance_max]");
+  check(errors, s.lateral_margin >= 0, "sampling.lateral_margin", "must be >= 0");
+  check(errors, s.speed >= 0, "sampling.speed", "must be >= 0");
+  check(errors, s.max_draws >= 1, "sampling.max_draws", "must be >= 1");
+  return errors;
+}
+
+std::uint64_t race_seed(std::uint64_t seed, int race) {
+  return splitmix64(splitmix64(seed) ^ static_cast<std::uint64_t>(race));
+}
+
+int ego_slot(int race, int agents) {
+  return agents > 0 ? race % agents : 0;
+}
+
+Result<std::vector<Eigen::VectorXd>> sample_starts(const Track& track, ModelKind model, int agents,
+                                                   double radius, const StartSampling& sampling,
+                                                   std::mt19937_64& rng) {
+  const double margin = sampling.lateral_margin;
+  const double slack = 1e-9;
+  for (int draw = 0; draw < sampling.max_draws; ++draw) {
+    std::vector<double> s(agents), e(agents);
+    std::vector<Eigen::Vector2d> p(agents);
+    bool ok = true;
+    for (int k = 0; k < agents && ok; ++k) {
+      if (k == 0) {
+        s[0] = track.start_s() + uniform(rng, sampling.leader_s_min, sampling.leader_s_max);
+        const Lateral range = lateral_range(track, s[0], radius, margin);
+        e[0] = uniform(rng, range.lo, range.hi);
+      } else {
+        const double distance = uniform(rng, sampling.distance_min, sampling.distance_max);
+        // Lateral bounds where the slot ahead stands; checked again where this one lands.
+        const Lateral range = lateral_range(track, s[k - 1], radius, margin);
+        e[k] = uniform(rng, range.lo, range.hi);
+        const auto gap = gap_for_distance(track, s[k - 1], p[k - 1], e[k], distance);
+        if (!gap) {
+          ok = false;
+          break;
+        }
+        s[k] = s[k - 1] - *gap;
+      }
+      p[k] = place(track, s[k], e[k]);
+      ok = placed_on_track(track, s[k], e[k], radius, margin);
+    }
+    for (int a = 0; a < agents && ok; ++a) {
+      for (int b = a + 1; b < agents && ok; ++b) {
+        const double d = (p[a] - p[b]).norm();
+        ok = d >= sampling.distance_min - slack;
+        if (b == a + 1) ok = ok && d <= sampling.distance_max + slack;
+      }
+    }
+    if (!ok) continue;
+    std::vector<Eigen::VectorXd> states;
+    for (int k = 0; k < agents; ++k) {
+      states.push_back(start_state(model, p[k], track.heading(s[k]), sampling.speed));
+    }
+    return states;
+  }
+  return make_error(ErrorCode::out_of_range,
+                    "no start positions found on track '" + track.name() + "' after " +
+                        std::to_string(sampling.max_draws) +
+                        " draws (too narrow, or no room behind the start line?)",
+                    "track");
+}
+
+std::optional<int> collision_culprit(int a, const Eigen::Vector2d& a_before,
+                                     const Eigen::Vector2d& a_at, int b,
+                                     const Eigen::Vector2d& b_before, const Eigen::Vector2d& b_at,
+                                     double dt) {
+  const Eigen::Vector2d va = (a_at - a_before) / dt, vb = (b_at - b_before) / dt;
+  Eigen::Vector2d a_to_b = b_at - a_at;
+  const double d = a_to_b.norm();
+  if (d < 1e-12) a_to_b = b_before - a_before;  // exactly on top: the direction they came from
+  if (a_to_b.norm() < 1e-12) return std::nullopt;
+  const Eigen::Vector2d u = a_to_b.normalized();
+  const double closing_a = va.dot(u);   // a's speed towards b
+  const double closing_b = -vb.dot(u);  // b's speed towards a
+  if (std::abs(closing_a - closing_b) <= kBlameTieTolerance) return std::nullopt;
+  return closing_a > closing_b ? a : b;
+}
+
+Result<Simulator> race_simulator(std::shared_ptr<const Track> track, TournamentOptions options,
+                                 int race, RaceRecord* record) {
+  if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
+  if (options.v_max_by_position.empty()) {
+    options.v_max_by_position = default_speeds(options.model, options.agents);
+  }
+  if (auto errors = validate(options); !errors.empty()) return errors.front();
+  if (race < 0) return make_error(ErrorCode::out_of_range, "race must be >= 0", "race");
+  const int n = options.agents;
+  *record = RaceRecord{};
+  record->race = race;
+  record->seed = race_seed(options.seed, race);
+  record->ego = ego_slot(race, n);
+  record->v_max = options.v_max_by_position;
+
+  std::mt19937_64 rng(record->seed);
+  const double radius = default_limits(options.model).radius;
+  auto starts = sample_starts(*track, options.model, n, radius, options.sampling, rng);
+  if (!starts) return starts.error();
+  record->initial_states = std::move(starts).value();
+
+  std::vector<SimAgent> agents(n);
+  for (int i = 0; i < n; ++i) {
+    agents[i].spec.id = "agent" + std::to_string(i);
+    agents[i].spec.model = options.model;
+    agents[i].spec.limits = default_limits(options.model);
+    agents[i].spec.limits.v_max = record->v_max[i];
+    agents[i].planner = i == record->ego ? options.ego : options.opponent;
+    record->planners.push_back(agents[i].planner);
+    const Eigen::VectorXd& x = record->initial_states[i];
+    const TrackFrame frame = track->locate(x(0), x(1));
+    double s = frame.s;
+    if (track->closed()) s = track->start_s() + arc_difference(*track, s, track->start_s());
+    record->initial_s.push_back(s);
+  }
+  PlannerOptions planner = options.planner;
+  planner.deadline_ms = 0;  // iteration caps only: the result does not depend on the load
+  SimOptions sim;
+  sim.max_steps = options.max_steps;
+  sim.seed = record->seed;
+  sim.initial_states = record->initial_states;
+  return Simulator::create(std::move(track), std::move(agents), planner, std::move(sim));
+}
+
+void record_outcome(const SimResult& r, double dt, RaceRecord* record) {
+  record->winner = r.winner;
+  record->order = r.order;
+  record->steps = r.steps;
+  record->stalled = r.stalled;
+  record->finish_time.clear();
+  record->fallbacks.clear();
+  record->failed_plans.clear();
+  record->offtrack_steps.clear();
+  record->clamped_controls.clear();
+  record->solve_ms.clear();
+  record->collisions.clear();
+  for (const AgentReport& a : r.agents) {
+    record->finish_time.push_back(a.finish_time);
+    record->fallbacks.push_back(a.fallbacks);
+    record->failed_plans.push_back(a.failed_plans);
+    record->offtrack_steps.push_back(a.offtrack_steps);
+    record->clamped_controls.push_back(a.clamped_controls);
+    record->solve_ms.push_back(a.solve_ms_samples);
+  }
+  const int last = static_cast<int>(r.log.size()) - 1;
+  for (const CollisionEvent& c : r.collisions) {
+    RaceCollision out{c.step, c.time, c.a, c.b, c.distance, std::nullopt};
+    // The motion that led into the event; an overlap at the start is judged by the motion out.
+    const int at = std::clamp(std::max(c.step, 1), 0, std::max(last, 0));
+    const int before = std::max(at - 1, 0);
+    if (at != before) {
+      const auto& xb = r.log[before].states;
+      const auto& xa = r.log[at].states;
+      out.caused_by = collision_culprit(c.a, xb[c.a].head<2>(), xa[c.a].head<2>(), c.b,
+                                        xb[c.b].head<2>(), xa[c.b].head<2>(), dt);
+    }
+    record->collisions.push_back(out);
+  }
+}
+
+TournamentResult summarize_tournament(const TournamentOptions& options,
+                                      std::vector<RaceRecord> races) {
+  TournamentResult t;
+  t.options = options;
+  t.starts = static_cast<int>(races.size());
+  t.ego_first_by_start.assign(options.agents, {0, 0});
+  std::vector<double> ego_ms, opponent_ms;
+  for (const RaceRecord& r : races) {
+    const bool won = r.winner && *r.winner == r.ego;
+    if (won) ++t.ego_wins;
+    if (r.winner && *r.winner != r.ego) ++t.opponent_wins;
+    if (!r.winner) ++t.no_winner;
+    if (r.stalled) ++t.stalled;
+    if (r.ego == 0) {
+      ++t.defend_chances;
+      if (won) ++t.defends;
+    } else {
+      ++t.overtake_chances;
+      if (won) ++t.overtakes;
+    }
+    if (r.ego >= 0 && r.ego < options.agents) {
+      ++t.ego_first_by_start[r.ego].second;
+      if (won) ++t.ego_first_by_start[r.ego].first;
+    }
+    t.collisions += static_cast<int>(r.collisions.size());
+    for (const RaceCollision& c : r.collisions) {
+      if (c.a == r.ego || c.b == r.ego) ++t.ego_collisions;
+      if (!c.caused_by) {
+        ++t.shared_collisions;
+      } else if (*c.caused_by == r.ego) {
+        ++t.ego_collisions_caused;
+      } else {
+        ++t.opponent_collisions_caused;
+      }
+    }
+    for (int i = 0; i < static_cast<int>(r.planners.size()); ++i) {
+      const bool ego = i == r.ego;
+      (ego ? t.ego_offtrack_steps : t.opponent_offtrack_steps) += r.offtrack_steps[i];
+      (ego ? t.ego_fallbacks : t.opponent_fallbacks) += r.fallbacks[i];
+      (ego ? t.ego_failed_plans : t.opponent_failed_plans) += r.failed_plans[i];
+      t.clamped_controls += r.clamped_controls[i];
+      auto& pool = ego ? ego_ms : opponent_ms;
+      pool.insert(pool.end(), r.solve_ms[i].begin(), r.solve_ms[i].end());
+    }
+  }
+  t.ego_solve_ms = summarize(std::move(ego_ms));
+  t.opponent_solve_ms = summarize(std::move(opponent_ms));
+  t.races = std::move(races);
+  return t;
+}
+
+Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
+                                        TournamentOptions options,
+                                        const TournamentProgress& progress) {
+  if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
+  if (options.v_max_by_position.empty()) {
+    options.v_max_by_position = default_speeds(options.model, options.agents);
+  }
+  options.planner.deadline_ms = 0;
+  if (auto errors = validate(options); !errors.empty()) return errors.front();
+
+  const int total = options.starts;
+  std::vector<std::optional<Result<RaceRecord>>> results(total);
+  std::atomic<int> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex progress_mutex;
+  int done = 0;
+  // Every worker builds its own simulators and planners; the track is immutable and shared.
+  auto worker = [&] {
+    for (;;) {
+      const int k = next.fetch_add(1);
+      if (k >= total || failed.load()) return;
+      RaceRecord record;
+      auto sim = race_simulator(track, options, k, &record);
+      if (sim) {
+        record_outcome(sim->run(), options.planner.dt, &record);
+        results[k] = std::move(record);
+      } else {
+        failed.store(true);
+        results[k] = sim.error();
+      }
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      ++done;
+      if (progress) progress(done, total);
+    }
+  };
+  const int jobs = std::min(options.jobs, total);
+  if (jobs <= 1) {
+    worker();
+  } else {
+    std::vector<std::thread> threads;
+    for (int j = 0; j < jobs; ++j) threads.emplace_back(worker);
+    for (auto& th : threads) th.join();
+  }
+
+  std::vector<RaceRecord> races;
+  races.reserve(total);
+  for (auto& r : results) {
+    if (!r) continue;  // skipped after another race failed
+    if (!*r) return r->error();
+  }
+  for (auto& r : results) {
+    if (r) races.push_back(std::move(*r).value());
+  }
+  return summarize_tournament(options, std::move(races));
+}
+
+}  // namespace rapid::solver
