@@ -4,6 +4,7 @@ add_executable(rapid
   cmd_tracks.cpp
   cmd_sim.cpp
   cmd_bench.cpp
+  cmd_tournament.cpp
   common.cpp
 )
 target_link_libraries(rapid PRIVATE rapid::solver rapid::io CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -5,6 +5,10 @@
 
 #include "common.hpp"
 
+namespace rapid::cli {
+void add_tournament_command(CLI::App& app, int* code);  // cmd_tournament.cpp
+}  // namespace rapid::cli
+
 int main(int argc, char** argv) {
   CLI::App app{"rapid: multi-agent racing planner (RAPID, reactive MPC, SE-IBR)", "rapid"};
   app.require_subcommand(1);
@@ -13,6 +17,7 @@ int main(int argc, char** argv) {
   rapid::cli::add_tracks_command(app, &code);
   rapid::cli::add_sim_command(app, &code);
   rapid::cli::add_bench_command(app, &code);
+  rapid::cli::add_tournament_command(app, &code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,295 @@
+// `rapid tournament`: the paper's Table I protocol (and Tables III, IV): many seeded races of an
+// ego planner against opponents from random starts around the start line. The protocol itself is
+// solver/tournament.hpp; this file maps flags to TournamentOptions, shows progress on stderr and
+// prints the table. With --race K it re-runs race K alone (the same starts) and can write its full
+// race JSON and SVG.
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "common.hpp"
+#include "rapid/io/race_log.hpp"
+#include "rapid/io/tournament_json.hpp"
+#include "rapid/solver/tournament.hpp"
+
+namespace rapid::cli {
+
+namespace {
+
+struct TournamentArgs {
+  std::string track;  // empty: hairpin (2 agents) or narrow (3 agents)
+  std::string ego = "rapid";
+  std::string opponent = "reactive";
+  std::string model = "dubins";
+  solver::TournamentOptions options;
+  double vmax_leader = 0, vmax_middle = 0, vmax_follower = 0;  // 0: the protocol's default
+  int laps = 1;
+  std::string json_path;
+  bool no_races = false;
+  int race = -1;  // >= 0: re-run this race alone
+  std::string race_json_path;
+  std::string svg_path;
+};
+
+// Flags of the tournament's own fields; the rest are the shared ones (flag_for_field).
+std::string tournament_flag(const std::string& field) {
+  static const std::map<std::string, std::string> flags = {
+      {"agents", "--agents"},
+      {"starts", "--starts"},
+      {"jobs", "--jobs"},
+      {"max_steps", "--max-steps"},
+      {"v_max_by_position", "--vmax-leader/--vmax-middle/--vmax-follower"},
+      {"sampling.speed", "--start-speed"},
+      {"race", "--race"},
+  };
+  const auto it = flags.find(field);
+  return it != flags.end() ? it->second : flag_for_field(field);
+}
+
+int report(const std::string& command, const std::vector<solver::Error>& errors) {
+  for (const solver::Error& e : errors) {
+    std::string message = e.message;
+    const std::string flag = tournament_flag(e.field);
+    if (!flag.empty()) message += " (" + flag + ")";
+    usage_error(command, message);
+  }
+  return kExitUsage;
+}
+
+// A bar that redraws itself on a terminal; one plain line per race otherwise (logs, pipes).
+solver::TournamentProgress progress_printer() {
+  const bool tty = ::isatty(::fileno(stderr)) != 0;
+  return [tty](int done, int total) {
+    if (tty) {
+      constexpr int kWidth = 30;
+      const int filled = total > 0 ? done * kWidth / total : kWidth;
+      std::fprintf(stderr, "\r[%s%s] race %d/%d", std::string(filled, '#').c_str(),
+                   std::string(kWidth - filled, ' ').c_str(), done, total);
+      if (done == total) std::fprintf(stderr, "\n");
+    } else {
+      std::fprintf(stderr, "race %d/%d\n", done, total);
+    }
+    std::fflush(stderr);
+  };
+}
+
+std::string speeds_text(const std::vector<double>& v) {
+  static const char* names3[] = {"leader", "middle", "last"};
+  static const char* names2[] = {"leader", "follower"};
+  std::string out;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%s%s %.2f", i ? ", " : "",
+                  v.size() == 3 ? names3[i] : (i < 2 ? names2[i] : "agent"), v[i]);
+    out += buf;
+  }
+  return out + " m/s";
+}
+
+void print_table(const std::string& track_label, const solver::TournamentResult& t) {
+  const solver::TournamentOptions& o = t.options;
+  std::printf("tournament on %s: %s (ego) vs %s, %d agents (%s), %d starts, seed %llu\n",
+              track_label.c_str(), solver::to_string(o.ego), solver::to_string(o.opponent),
+              o.agents, solver::to_string(o.model), t.starts,
+              static_cast<unsigned long long>(o.seed));
+  std::printf("speed bounds by starting position: %s\n", speeds_text(o.v_max_by_position).c_str());
+  std::printf("%-20s %20s %9s %9s %9s %6s\n", "", "solve ms mean ± std", "median", "p90", "max",
+              "wins");
+  auto row = [](const std::string& who, const solver::Summary& s, int wins) {
+    char mean[48];
+    std::snprintf(mean, sizeof mean, "%.2f ± %.2f", s.mean, s.std);
+    // "±" is two bytes in UTF-8: pad by one more so the columns line up.
+    std::printf("%-20s %21s %9.2f %9.2f %9.2f %6d\n", who.c_str(), mean, s.median, s.p90, s.max,
+                wins);
+  };
+  row(std::string("ego (") + solver::to_string(o.ego) + ")", t.ego_solve_ms, t.ego_wins);
+  row(std::string("opponent (") + solver::to_string(o.opponent) + ")", t.opponent_solve_ms,
+      t.opponent_wins);
+  std::printf("no winner (stalled at --max-steps): %d\n", t.no_winner);
+  std::printf("overtakes %d/%d (started behind, finished first), defends %d/%d (started ahead)\n",
+              t.overtakes, t.overtake_chances, t.defends, t.defend_chances);
+  if (o.agents > 2) {
+    std::printf("ego finished first by start:");
+    for (std::size_t k = 0; k < t.ego_first_by_start.size(); ++k) {
+      std::printf(" %zu: %d/%d", k + 1, t.ego_first_by_start[k].first,
+                  t.ego_first_by_start[k].second);
+    }
+    std::printf("\n");
+  }
+  std::printf(
+      "collision events %d (ego involved %d; caused by ego %d, by opponents %d, shared %d)\n",
+      t.collisions, t.ego_collisions, t.ego_collisions_caused, t.opponent_collisions_caused,
+      t.shared_collisions);
+  std::printf("off-track steps: ego %d, opponents %d\n", t.ego_offtrack_steps,
+              t.opponent_offtrack_steps);
+  std::printf("fallbacks: ego %d, opponents %d (failed plans: ego %d, opponents %d)\n",
+              t.ego_fallbacks, t.opponent_fallbacks, t.ego_failed_plans, t.opponent_failed_plans);
+  if (t.clamped_controls > 0) {
+    std::printf("warning: %d applied controls had to be clamped (a planner bug signal)\n",
+                t.clamped_controls);
+  }
+  std::printf(
+      "re-run race K alone: the same command with --race K (--race-json FILE, --svg FILE)\n");
+}
+
+int run_single_race(const TournamentArgs& args, std::shared_ptr<const solver::Track> track,
+                    const std::string& track_label) {
+  const char* cmd = "tournament";
+  solver::RaceRecord record;
+  auto sim = solver::race_simulator(track, args.options, args.race, &record);
+  if (!sim) return report(cmd, {sim.error()});
+  const solver::SimResult result = sim->run();
+  solver::record_outcome(result, args.options.planner.dt, &record);
+  std::printf("race %d of seed %llu on %s: ego %s starts %d of %d\n", record.race,
+              static_cast<unsigned long long>(args.options.seed), track_label.c_str(),
+              solver::to_string(args.options.ego), record.ego + 1, args.options.agents);
+  for (std::size_t i = 0; i < record.planners.size(); ++i) {
+    const auto& x = record.initial_states[i];
+    std::printf("  agent %zu%s %-9s v_max %.2f start s %.3f (x %.3f, y %.3f) finish %s\n", i,
+                static_cast<int>(i) == record.ego ? "*" : " ",
+                solver::to_string(record.planners[i]), record.v_max[i], record.initial_s[i], x(0),
+                x(1), record.finish_time[i] ? std::to_string(*record.finish_time[i]).c_str() : "-");
+  }
+  std::printf("winner: %s, collision events %zu, steps %d%s\n",
+              record.winner ? std::to_string(*record.winner).c_str() : "none",
+              record.collisions.size(), record.steps, record.stalled ? " (stalled)" : "");
+  int code = kExitOk;
+  if (!args.race_json_path.empty()) {
+    io::RaceJsonOptions o;
+    o.track_label = track_label;
+    if (!write_output(cmd, args.race_json_path, io::race_json(*sim, result, o))) {
+      code = kExitRuntime;
+    }
+  }
+  if (!args.svg_path.empty()) {
+    if (!write_output(cmd, args.svg_path, io::race_svg(*sim, result))) code = kExitRuntime;
+  }
+  return code;
+}
+
+int run_tournament_command(TournamentArgs args) {
+  const char* cmd = "tournament";
+  solver::TournamentOptions& o = args.options;
+  if (!solver::parse_planner_kind(args.ego, &o.ego)) {
+    return usage_error(cmd,
+                       "--ego: unknown planner '" + args.ego + "' (known: rapid, reactive, seibr)");
+  }
+  if (!solver::parse_planner_kind(args.opponent, &o.opponent)) {
+    return usage_error(
+        cmd, "--opponent: unknown planner '" + args.opponent + "' (known: rapid, reactive, seibr)");
+  }
+  if (!solver::parse_model_kind(args.model, &o.model)) {
+    return usage_error(cmd,
+                       "--model: unknown model '" + args.model + "' (known: dubins, quadrotor)");
+  }
+  if (o.agents != 2 && o.agents != 3) return usage_error(cmd, "--agents must be 2 or 3");
+  if (args.vmax_middle != 0 && o.agents != 3) {
+    return usage_error(cmd, "--vmax-middle applies to --agents 3 only");
+  }
+  for (double v : {args.vmax_leader, args.vmax_middle, args.vmax_follower}) {
+    if (!std::isfinite(v) || v < 0) {
+      return usage_error(cmd, "--vmax-leader/--vmax-middle/--vmax-follower must be positive [m/s]");
+    }
+  }
+  o.v_max_by_position = solver::default_speeds(o.model, o.agents);
+  if (args.vmax_leader > 0) o.v_max_by_position.front() = args.vmax_leader;
+  if (args.vmax_follower > 0) o.v_max_by_position.back() = args.vmax_follower;
+  if (args.vmax_middle > 0) o.v_max_by_position[1] = args.vmax_middle;
+  if (args.race < -1) return usage_error(cmd, "--race must be >= 0");
+  if (!args.race_json_path.empty() && args.race < 0) {
+    return usage_error(cmd, "--race-json needs --race K");
+  }
+  if (!args.svg_path.empty() && args.race < 0) return usage_error(cmd, "--svg needs --race K");
+  if (args.laps < 1) return usage_error(cmd, "--laps must be >= 1");
+
+  const std::string label =
+      args.track.empty() ? (o.agents == 3 ? "narrow" : "hairpin") : args.track;
+  auto track = load_track(label, args.laps);
+  if (!track) return usage_error(cmd, "--track: " + track.error().message);
+  if (auto errors = solver::validate(o); !errors.empty()) return report(cmd, errors);
+
+  std::shared_ptr<const solver::Track> shared = std::move(track).value();
+  if (args.race >= 0) return run_single_race(args, shared, label);
+
+  auto result = solver::run_tournament(shared, o, progress_printer());
+  if (!result) return report(cmd, {result.error()});
+  print_table(label, *result);
+  if (!args.json_path.empty()) {
+    io::TournamentJsonOptions j;
+    j.track_label = label;
+    j.include_races = !args.no_races;
+    if (!write_output(cmd, args.json_path, io::tournament_json(*shared, *result, j))) {
+      return kExitRuntime;
+    }
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+void add_tournament_command(CLI::App& app, int* code) {
+  auto args = std::make_shared<TournamentArgs>();
+  CLI::App* t = app.add_subcommand(
+      "tournament",
+      "Many seeded races of an ego planner against opponents from random starts (the paper's "
+      "Table I; --model quadrotor: Table III; --agents 3: Table IV)");
+  t->add_option("--track", args->track,
+                "Built-in track or track file (default: hairpin, or narrow with --agents 3)");
+  t->add_option("--ego", args->ego, "Ego planner: rapid, reactive, seibr")->capture_default_str();
+  t->add_option("--opponent", args->opponent, "Every other agent's planner")->capture_default_str();
+  t->add_option("--model", args->model, "Agent model: dubins or quadrotor")->capture_default_str();
+  solver::TournamentOptions& o = args->options;
+  t->add_option("--agents", o.agents, "2 (Tables I, III) or 3 (Table IV)")->capture_default_str();
+  t->add_option("--starts", o.starts, "Number of races (random starts)")->capture_default_str();
+  t->add_option("--seed", o.seed, "Tournament seed; race k draws from (seed, k)")
+      ->capture_default_str();
+  t->add_option("--jobs", o.jobs, "Races run in parallel (same result whatever the number)")
+      ->capture_default_str();
+  t->add_option("--vmax-leader", args->vmax_leader,
+                "Speed bound of the agent starting in front [m/s] (default: 2.4 Dubins, 1.5 "
+                "quadrotor or 3 agents)");
+  t->add_option("--vmax-middle", args->vmax_middle,
+                "Speed bound of the agent starting 2nd of 3 [m/s] (default 1.65)");
+  t->add_option("--vmax-follower", args->vmax_follower,
+                "Speed bound of the agent starting last [m/s] (default: 2.5 Dubins, 1.8 quadrotor "
+                "or 3 agents)");
+  t->add_option("--max-steps", o.max_steps, "Steps before a race still running ends as stalled")
+      ->capture_default_str();
+  t->add_option("--laps", args->laps, "Laps to the finish (closed tracks only)")
+      ->capture_default_str();
+  t->add_option("--start-speed", o.sampling.speed, "Initial speed (Dubins) [m/s]")
+      ->capture_default_str();
+  solver::PlannerOptions& p = o.planner;
+  t->add_option("--horizon", p.horizon, "Planning horizon T [steps]")->capture_default_str();
+  t->add_option("--dt", p.dt, "Step length [s]")->capture_default_str();
+  t->add_option("--d-min", p.d_min, "Collision distance between agents' centres [m]")
+      ->capture_default_str();
+  t->add_option("--safety-margin", p.safety_margin,
+                "Planners keep d_min plus this margin between centres in their plans [m]")
+      ->capture_default_str();
+  t->add_option("--alpha-active", p.alpha_active,
+                "Algorithm 1: attraction weight when opponents are near [1/m]")
+      ->capture_default_str();
+  t->add_option("--alpha-inactive", p.alpha_inactive,
+                "Algorithm 1: attraction weight when opponents are far [1/m]")
+      ->capture_default_str();
+  t->add_option("--active-threshold-m2", p.active_threshold_m2,
+                "Algorithm 1: threshold D on the mean squared distance [m^2]")
+      ->capture_default_str();
+  t->add_option("--max-iterations", p.max_iterations, "Ipopt iteration cap per solve")
+      ->capture_default_str();
+  t->add_option("--json", args->json_path, "Write the totals and per-race records as JSON");
+  t->add_flag("--no-races", args->no_races, "Leave the per-race records out of the JSON");
+  t->add_option("--race", args->race, "Re-run race K alone (0-based) and print it");
+  t->add_option("--race-json", args->race_json_path,
+                "With --race: write that race's full JSON log (as rapid sim --json)");
+  t->add_option("--svg", args->svg_path, "With --race: write that race as an SVG picture");
+  t->callback([code, args] { *code = run_tournament_command(*args); });
+}
+
+}  // namespace rapid::cli
