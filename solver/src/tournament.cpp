@@ -1,11 +1,8 @@
 #include "rapid/solver/tournament.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <mutex>
 #include <string>
-#include <thread>
 #include <utility>
 
 namespace rapid::solver {
@@ -116,7 +113,6 @@ std::vector<Error> validate(const TournamentOptions& o) {
   check(errors, o.agents == 2 || o.agents == 3, "agents", "must be 2 or 3");
   check(errors, o.starts >= 1 && o.starts <= 100000, "starts", "must be in [1, 100000]");
   check(errors, o.max_steps >= 1, "max_steps", "must be >= 1");
-  check(errors, o.jobs >= 1 && o.jobs <= 256, "jobs", "must be in [1, 256]");
   if (!o.v_max_by_position.empty()) {
     check(errors, static_cast<int>(o.v_max_by_position.size()) == o.agents, "v_max_by_position",
           "must list one speed per agent");
@@ -217,9 +213,7 @@ std::optional<int> collision_culprit(int a, const Eigen::Vector2d& a_before,
 Result<Simulator> race_simulator(std::shared_ptr<const Track> track, TournamentOptions options,
                                  int race, RaceRecord* record) {
   if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
-  if (options.v_max_by_position.empty()) {
-    options.v_max_by_position = default_speeds(options.model, options.agents);
-  }
+  options = resolved(std::move(options));
   if (auto errors = validate(options); !errors.empty()) return errors.front();
   if (race < 0) return make_error(ErrorCode::out_of_range, "race must be >= 0", "race");
   const int n = options.agents;
@@ -345,60 +339,42 @@ TournamentResult summarize_tournament(const TournamentOptions& options,
   return t;
 }
 
-Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
-                                        TournamentOptions options,
-                                        const TournamentProgress& progress) {
-  if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
+TournamentOptions resolved(TournamentOptions options) {
   if (options.v_max_by_position.empty()) {
     options.v_max_by_position = default_speeds(options.model, options.agents);
   }
   options.planner.deadline_ms = 0;
+  return options;
+}
+
+Result<std::vector<RaceRecord>> run_races(std::shared_ptr<const Track> track,
+                                          TournamentOptions options, const std::vector<int>& races,
+                                          const TournamentProgress& progress) {
+  if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
+  options = resolved(std::move(options));
   if (auto errors = validate(options); !errors.empty()) return errors.front();
+  std::vector<RaceRecord> out;
+  out.reserve(races.size());
+  for (int k : races) {
+    RaceRecord record;
+    auto sim = race_simulator(track, options, k, &record);
+    if (!sim) return sim.error();
+    record_outcome(sim->run(), options.planner.dt, &record);
+    out.push_back(std::move(record));
+    if (progress) progress(static_cast<int>(out.size()), static_cast<int>(races.size()));
+  }
+  return out;
+}
 
-  const int total = options.starts;
-  std::vector<std::optional<Result<RaceRecord>>> results(total);
-  std::atomic<int> next{0};
-  std::atomic<bool> failed{false};
-  std::mutex progress_mutex;
-  int done = 0;
-  // Every worker builds its own simulators and planners; the track is immutable and shared.
-  auto worker = [&] {
-    for (;;) {
-      const int k = next.fetch_add(1);
-      if (k >= total || failed.load()) return;
-      RaceRecord record;
-      auto sim = race_simulator(track, options, k, &record);
-      if (sim) {
-        record_outcome(sim->run(), options.planner.dt, &record);
-        results[k] = std::move(record);
-      } else {
-        failed.store(true);
-        results[k] = sim.error();
-      }
-      std::lock_guard<std::mutex> lock(progress_mutex);
-      ++done;
-      if (progress) progress(done, total);
-    }
-  };
-  const int jobs = std::min(options.jobs, total);
-  if (jobs <= 1) {
-    worker();
-  } else {
-    std::vector<std::thread> threads;
-    for (int j = 0; j < jobs; ++j) threads.emplace_back(worker);
-    for (auto& th : threads) th.join();
-  }
-
-  std::vector<RaceRecord> races;
-  races.reserve(total);
-  for (auto& r : results) {
-    if (!r) continue;  // skipped after another race failed
-    if (!*r) return r->error();
-  }
-  for (auto& r : results) {
-    if (r) races.push_back(std::move(*r).value());
-  }
-  return summarize_tournament(options, std::move(races));
+Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
+                                        TournamentOptions options,
+                                        const TournamentProgress& progress) {
+  options = resolved(std::move(options));
+  std::vector<int> all(std::max(options.starts, 0));
+  for (int k = 0; k < static_cast<int>(all.size()); ++k) all[k] = k;
+  auto races = run_races(std::move(track), options, all, progress);
+  if (!races) return races.error();
+  return summarize_tournament(options, std::move(races).value());
 }
 
 }  // namespace rapid::solver

@@ -1,7 +1,11 @@
 #include "rapid/io/tournament_json.hpp"
 
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <stdexcept>
 #include <thread>
 
 namespace rapid::io {
@@ -68,7 +72,82 @@ json race_json(const solver::RaceRecord& r) {
               {"solve_ms", solve}};
 }
 
+Eigen::VectorXd vector_from(const json& j) {
+  Eigen::VectorXd v(static_cast<Eigen::Index>(j.size()));
+  for (std::size_t k = 0; k < j.size(); ++k) {
+    v(static_cast<Eigen::Index>(k)) =
+        j[k].is_null() ? std::numeric_limits<double>::quiet_NaN() : j[k].get<double>();
+  }
+  return v;
+}
+
+std::optional<int> optional_int_from(const json& j) {
+  return j.is_null() ? std::nullopt : std::optional<int>(j.get<int>());
+}
+
+solver::RaceRecord record_from(const json& j) {
+  solver::RaceRecord r;
+  r.race = j.at("race").get<int>();
+  r.seed = j.at("seed").get<std::uint64_t>();
+  r.ego = j.at("ego").get<int>();
+  for (const json& p : j.at("planners")) {
+    solver::PlannerKind kind;
+    if (!solver::parse_planner_kind(p.get<std::string>(), &kind)) {
+      throw std::invalid_argument("unknown planner");
+    }
+    r.planners.push_back(kind);
+  }
+  r.v_max = j.at("v_max").get<std::vector<double>>();
+  for (const json& x : j.at("initial_states")) r.initial_states.push_back(vector_from(x));
+  r.initial_s = j.at("initial_s").get<std::vector<double>>();
+  r.winner = optional_int_from(j.at("winner"));
+  r.order = j.at("order").get<std::vector<int>>();
+  for (const json& t : j.at("finish_time")) {
+    r.finish_time.push_back(t.is_null() ? std::nullopt : std::optional<double>(t.get<double>()));
+  }
+  r.fallbacks = j.at("fallbacks").get<std::vector<int>>();
+  r.failed_plans = j.at("failed_plans").get<std::vector<int>>();
+  r.offtrack_steps = j.at("offtrack_steps").get<std::vector<int>>();
+  r.clamped_controls = j.at("clamped_controls").get<std::vector<int>>();
+  for (const json& c : j.at("collisions")) {
+    r.collisions.push_back(solver::RaceCollision{
+        c.at("step").get<int>(), c.at("time").get<double>(), c.at("a").get<int>(),
+        c.at("b").get<int>(), c.at("distance").get<double>(),
+        optional_int_from(c.at("caused_by"))});
+  }
+  r.steps = j.at("steps").get<int>();
+  r.stalled = j.at("stalled").get<bool>();
+  r.solve_ms = j.at("solve_ms_samples").get<std::vector<std::vector<double>>>();
+  return r;
+}
+
 }  // namespace
+
+std::string race_records_json(const std::vector<solver::RaceRecord>& records) {
+  json out = json::array();
+  for (const auto& r : records) {
+    json j = race_json(r);
+    j["solve_ms_samples"] = r.solve_ms;
+    out.push_back(std::move(j));
+  }
+  return out.dump();
+}
+
+solver::Result<std::vector<solver::RaceRecord>> parse_race_records(std::string_view text) {
+  try {
+    const json doc = json::parse(text);
+    if (!doc.is_array()) {
+      return solver::make_error(solver::ErrorCode::parse_error, "race records: not an array",
+                                "races");
+    }
+    std::vector<solver::RaceRecord> out;
+    for (const json& j : doc) out.push_back(record_from(j));
+    return out;
+  } catch (const std::exception& e) {
+    return solver::make_error(solver::ErrorCode::parse_error,
+                              std::string("race records: ") + e.what(), "races");
+  }
+}
 
 std::string tournament_json(const solver::Track& track, const solver::TournamentResult& t,
                             const TournamentJsonOptions& options) {
@@ -139,7 +218,7 @@ std::string tournament_json(const solver::Track& track, const solver::Tournament
        {{"ego", summary_json(t.ego_solve_ms)}, {"opponent", summary_json(t.opponent_solve_ms)}}}};
   if (options.include_machine) {
     out["machine"] = {{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
-                      {"jobs", o.jobs},
+                      {"jobs", options.jobs},
 #ifdef NDEBUG
                       {"build", "release"}
 #else

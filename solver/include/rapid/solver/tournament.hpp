@@ -5,8 +5,11 @@
 // 1.65 / 1.8 m/s, the ego starting 1st, 2nd and 3rd in a third of the races each).
 //
 // Race k (0-based) is reproducible on its own: its random starts come from a std::mt19937_64
-// seeded with race_seed(seed, k), and nothing is shared between races, so the result does not
-// depend on how many races run in parallel (jobs) nor in which order (solve times aside).
+// seeded with race_seed(seed, k), and nothing is shared between races, so any subset of races
+// (run_races) gives the same records as the whole tournament: the CLI's --jobs runs subsets in
+// worker processes and merges them with summarize_tournament. Not threads: Debian's Ipopt 3.11
+// calls MUMPS without a lock and MUMPS is not thread-safe (two races in two threads abort in
+// DMUMPS_LOAD_INIT), so this file runs races one after another.
 // Races use iteration caps only (deadline_ms is forced to 0): the result does not depend on the
 // machine's load either.
 //
@@ -31,6 +34,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <random>
 #include <vector>
@@ -72,7 +76,6 @@ struct TournamentOptions {
   PlannerOptions planner;  // deadline_ms is ignored (0: iteration caps only)
   int max_steps = 600;     // per race
   StartSampling sampling;
-  int jobs = 1;  // races in parallel (threads); the result does not depend on it
 };
 
 // The paper's speed bounds by starting position: two agents 2.4 / 2.5 (Dubins, Table I) or
@@ -156,15 +159,23 @@ struct TournamentResult {
   Summary ego_solve_ms, opponent_solve_ms;  // every plan() call, all races
 };
 
-// Called after each race finishes with (races done, total), from the worker that ran it (calls
-// are serialised).
+// Called after each race finishes with (races done, total).
 using TournamentProgress = std::function<void(int done, int total)>;
 
-// Runs the tournament. Errors: invalid options, a planner make_planner cannot build, a track
-// without room for the starts. A failed solve inside a race is data (fallbacks), not an Error.
+// Runs the given races (indices in [0, starts) or beyond; records in the order given). Errors:
+// invalid options, a planner make_planner cannot build, a track without room for the starts; the
+// first one stops the run. A failed solve inside a race is data (fallbacks), not an Error.
+Result<std::vector<RaceRecord>> run_races(std::shared_ptr<const Track> track,
+                                          TournamentOptions options, const std::vector<int>& races,
+                                          const TournamentProgress& progress = {});
+
+// Races 0 .. starts - 1 and their totals.
 Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
                                         TournamentOptions options,
                                         const TournamentProgress& progress = {});
+
+// Options as run: v_max_by_position filled in with default_speeds when empty, deadline_ms 0.
+TournamentOptions resolved(TournamentOptions options);
 
 // Race k alone: its simulator (starts, speeds, planners as in the tournament) with the record's
 // start fields filled in (race, seed, ego, planners, v_max, initial states). run() it and pass the

@@ -3,6 +3,8 @@
 // docs/tournament.md): the totals, solve-time summaries of the ego and the opponents, and one
 // record per race with its initial states, so any race can be re-run on its own.
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "rapid/solver/tournament.hpp"
 
@@ -14,10 +16,17 @@ struct TournamentJsonOptions {
   std::string track_label;      // how the user named the track (built-in name or file path)
   bool include_races = true;    // the per-race "races" array
   bool include_machine = true;  // nproc / compiler / build (facts of this run, not of the result)
+  int jobs = 1;                 // worker processes used (machine.jobs)
   int indent = 2;               // -1: one line
 };
 
 std::string tournament_json(const solver::Track& track, const solver::TournamentResult& result,
                             const TournamentJsonOptions& options = {});
+
+// Race records with their raw solve-time samples as one line of JSON, and back (bitwise: doubles
+// are written to round-trip). The worker processes of `rapid tournament --jobs` hand their races
+// to the parent this way. Parse errors have code parse_error and name the field.
+std::string race_records_json(const std::vector<solver::RaceRecord>& records);
+solver::Result<std::vector<solver::RaceRecord>> parse_race_records(std::string_view text);
 
 }  // namespace rapid::io
