@@ -1,0 +1,378 @@
+// Tournaments (solver/tournament.hpp): start sampling, determinism, race subsets, the blame rule,
+// the JSON mapping and the CLI. Short races (few starts, small max_steps) keep the file fast.
+#include "rapid/solver/tournament.hpp"
+
+#include <doctest/doctest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "rapid/io/tournament_json.hpp"
+#include "rapid/solver/builtin_tracks.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace rapid::solver;
+
+namespace {
+
+std::shared_ptr<const Track> track_named(const std::string& name) {
+  auto t = builtin_track(name);
+  REQUIRE(t.ok());
+  return std::make_shared<const Track>(std::move(t).value());
+}
+
+TournamentOptions short_options(PlannerKind ego, PlannerKind opponent, int starts) {
+  TournamentOptions o;
+  o.ego = ego;
+  o.opponent = opponent;
+  o.starts = starts;
+  o.seed = 7;
+  o.max_steps = 40;
+  return o;
+}
+
+// Everything but solve times.
+void check_same_records(const RaceRecord& a, const RaceRecord& b) {
+  CHECK(a.race == b.race);
+  CHECK(a.seed == b.seed);
+  CHECK(a.ego == b.ego);
+  CHECK(a.planners == b.planners);
+  CHECK(a.v_max == b.v_max);
+  REQUIRE(a.initial_states.size() == b.initial_states.size());
+  for (std::size_t i = 0; i < a.initial_states.size(); ++i) {
+    CHECK(a.initial_states[i] == b.initial_states[i]);
+  }
+  CHECK(a.initial_s == b.initial_s);
+  CHECK(a.winner == b.winner);
+  CHECK(a.order == b.order);
+  CHECK(a.finish_time == b.finish_time);
+  CHECK(a.fallbacks == b.fallbacks);
+  CHECK(a.failed_plans == b.failed_plans);
+  CHECK(a.offtrack_steps == b.offtrack_steps);
+  CHECK(a.clamped_controls == b.clamped_controls);
+  CHECK(a.steps == b.steps);
+  CHECK(a.stalled == b.stalled);
+  REQUIRE(a.collisions.size() == b.collisions.size());
+  for (std::size_t k = 0; k < a.collisions.size(); ++k) {
+    CHECK(a.collisions[k].step == b.collisions[k].step);
+    CHECK(a.collisions[k].distance == b.collisions[k].distance);
+    CHECK(a.collisions[k].caused_by == b.collisions[k].caused_by);
+  }
+  for (std::size_t i = 0; i < a.solve_ms.size(); ++i) {
+    CHECK(a.solve_ms[i].size() == b.solve_ms[i].size());  // same number of plans
+  }
+}
+
+double arc_of(const Track& track, const Eigen::VectorXd& x) {
+  return track.locate(x(0), x(1)).s;
+}
+
+}  // namespace
+
+TEST_CASE("sampling: distances in [1.0, 1.5] m, on the track, the leader ahead in arc length") {
+  for (const char* name : {"hairpin", "narrow", "oval"}) {
+    const auto track = track_named(name);
+    for (int agents : {2, 3}) {
+      CAPTURE(name);
+      CAPTURE(agents);
+      for (int race = 0; race < 40; ++race) {
+        std::mt19937_64 rng(race_seed(7, race));
+        StartSampling sampling;
+        auto starts = sample_starts(*track, ModelKind::dubins, agents, 0.15, sampling, rng);
+        REQUIRE(starts.ok());
+        REQUIRE(starts->size() == static_cast<std::size_t>(agents));
+        std::vector<double> s;
+        for (const auto& x : *starts) {
+          REQUIRE(x.size() == 4);
+          CHECK(x(2) == doctest::Approx(sampling.speed));
+          const TrackFrame f = track->locate(x(0), x(1));
+          // On the track with the body and the margin inside both edges.
+          CHECK(f.e <= f.w_left - 0.15 - sampling.lateral_margin + 1e-6);
+          CHECK(f.e >= -(f.w_right - 0.15 - sampling.lateral_margin) - 1e-6);
+          CHECK(std::abs(std::remainder(x(3) - track->heading(f.s), 2 * M_PI)) < 1e-6);
+          double arc = f.s;
+          if (track->closed() && arc > 0.5 * track->length()) arc -= track->length();
+          s.push_back(arc);
+        }
+        const double lead = s[0] - track->start_s();
+        CHECK(lead >= sampling.leader_s_min - 1e-6);
+        CHECK(lead <= sampling.leader_s_max + 1e-6);
+        for (int k = 1; k < agents; ++k) {
+          CHECK(s[k] < s[k - 1]);  // behind the slot ahead
+          const double d = ((*starts)[k].head<2>() - (*starts)[k - 1].head<2>()).norm();
+          CHECK(d >= 1.0 - 1e-9);
+          CHECK(d <= 1.5 + 1e-9);
+        }
+        if (agents == 3) {
+          CHECK(((*starts)[2].head<2>() - (*starts)[0].head<2>()).norm() >= 1.0 - 1e-9);
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("sampling: a race's starts depend on (seed, race) only; a too narrow track is an Error") {
+  const auto track = track_named("hairpin");
+  std::mt19937_64 a(race_seed(7, 3)), b(race_seed(7, 3)), c(race_seed(7, 4));
+  const auto sa = sample_starts(*track, ModelKind::quadrotor, 2, 0.15, {}, a);
+  const auto sb = sample_starts(*track, ModelKind::quadrotor, 2, 0.15, {}, b);
+  const auto sc = sample_starts(*track, ModelKind::quadrotor, 2, 0.15, {}, c);
+  REQUIRE((sa.ok() && sb.ok() && sc.ok()));
+  CHECK((*sa)[0] == (*sb)[0]);
+  CHECK((*sa)[1] == (*sb)[1]);
+  CHECK((*sa)[0] != (*sc)[0]);
+  CHECK((*sa)[0].size() == 6);
+  CHECK((*sa)[0](2) == kGridAltitude);
+  CHECK(race_seed(7, 0) != race_seed(8, 0));
+
+  StartSampling wide;
+  wide.lateral_margin = 0.9;  // nothing of the 1 m half-width is left
+  wide.max_draws = 20;
+  std::mt19937_64 rng(1);
+  CHECK_FALSE(sample_starts(*track, ModelKind::dubins, 2, 0.15, wide, rng).ok());
+}
+
+TEST_CASE("races: the ego is ahead in exactly half of them; speeds go by starting position") {
+  const auto track = track_named("hairpin");
+  TournamentOptions o = short_options(PlannerKind::reactive, PlannerKind::reactive, 4);
+  o.max_steps = 5;
+  auto t = run_tournament(track, o);
+  REQUIRE(t.ok());
+  REQUIRE(t->races.size() == 4);
+  CHECK(t->defend_chances == 2);
+  CHECK(t->overtake_chances == 2);
+  CHECK(t->options.v_max_by_position == std::vector<double>{2.4, 2.5});
+  for (const RaceRecord& r : t->races) {
+    CHECK(r.ego == r.race % 2);  // even races: ego ahead
+    CHECK(r.v_max == std::vector<double>{2.4, 2.5});
+    CHECK(r.initial_s[0] > r.initial_s[1]);  // agent 0 leads
+    CHECK(arc_of(*track, r.initial_states[0]) > arc_of(*track, r.initial_states[1]));
+    CHECK(r.planners.size() == 2);
+  }
+  CHECK(default_speeds(ModelKind::quadrotor, 2) == std::vector<double>{1.5, 1.8});
+  CHECK(default_speeds(ModelKind::dubins, 3) == std::vector<double>{1.5, 1.65, 1.8});
+}
+
+TEST_CASE("determinism: same seed, same races; any subset of races gives the same records") {
+  const auto track = track_named("hairpin");
+  const TournamentOptions o = short_options(PlannerKind::rapid, PlannerKind::reactive, 4);
+  auto first = run_tournament(track, o);
+  auto second = run_tournament(track, o);
+  REQUIRE((first.ok() && second.ok()));
+  REQUIRE(first->races.size() == 4);
+  for (int k = 0; k < 4; ++k) check_same_records(first->races[k], second->races[k]);
+  CHECK(first->ego_wins == second->ego_wins);
+  CHECK(first->collisions == second->collisions);
+
+  // What --jobs 2 does: races {0, 2} and {1, 3} apart, merged.
+  auto even = run_races(track, o, {0, 2});
+  auto odd = run_races(track, o, {3, 1});
+  REQUIRE((even.ok() && odd.ok()));
+  check_same_records((*even)[0], first->races[0]);
+  check_same_records((*even)[1], first->races[2]);
+  check_same_records((*odd)[0], first->races[3]);
+  check_same_records((*odd)[1], first->races[1]);
+  // Records survive the worker processes' JSON round trip bitwise.
+  auto parsed = rapid::io::parse_race_records(rapid::io::race_records_json(first->races));
+  REQUIRE(parsed.ok());
+  REQUIRE(parsed->size() == 4);
+  for (int k = 0; k < 4; ++k) {
+    check_same_records((*parsed)[k], first->races[k]);
+    CHECK((*parsed)[k].solve_ms == first->races[k].solve_ms);
+  }
+  CHECK_FALSE(rapid::io::parse_race_records("[{\"race\": 1}]").ok());
+}
+
+TEST_CASE("blame: the agent closing in faster caused the collision; equal closing is shared") {
+  const double dt = 0.1;
+  // a drives into b, which stands still.
+  CHECK(collision_culprit(0, {0.0, 0.0}, {0.2, 0.0}, 1, {0.45, 0.0}, {0.45, 0.0}, dt) == 0);
+  // b moves laterally into a's lane while a drives straight alongside: b closes, a does not.
+  CHECK(collision_culprit(0, {0.0, 0.0}, {0.25, 0.0}, 1, {0.0, 0.5}, {0.25, 0.2}, dt) == 1);
+  // A follower rear-ends a slower leader: the follower (larger closing speed) caused it.
+  CHECK(collision_culprit(0, {1.0, 0.0}, {1.2, 0.0}, 1, {0.7, 0.0}, {0.95, 0.0}, dt) == 1);
+  // Head on at the same speed: shared.
+  CHECK_FALSE(
+      collision_culprit(0, {0.0, 0.0}, {0.1, 0.0}, 1, {0.4, 0.0}, {0.3, 0.0}, dt).has_value());
+
+  // The rule as applied to a race's collision events, through record_outcome.
+  SimResult r;
+  r.agents.resize(2);
+  SimStep s0, s1;
+  s0.states = {Eigen::Vector4d(0.0, 0.0, 2.0, 0.0), Eigen::Vector4d(0.45, 0.0, 0.0, 0.0)};
+  s1.states = {Eigen::Vector4d(0.2, 0.0, 2.0, 0.0), Eigen::Vector4d(0.45, 0.0, 0.0, 0.0)};
+  r.log = {s0, s1};
+  r.collisions.push_back(CollisionEvent{1, 0.1, 0, 1, 0.25, Eigen::Vector2d(0.3, 0.0)});
+  RaceRecord record;
+  record.ego = 1;
+  record.planners = {PlannerKind::reactive, PlannerKind::rapid};
+  record_outcome(r, dt, &record);
+  REQUIRE(record.collisions.size() == 1);
+  CHECK(record.collisions[0].caused_by == 0);
+  TournamentOptions o;
+  const TournamentResult t = summarize_tournament(o, {record});
+  CHECK(t.collisions == 1);
+  CHECK(t.ego_collisions == 1);
+  CHECK(t.ego_collisions_caused == 0);
+  CHECK(t.opponent_collisions_caused == 1);
+}
+
+TEST_CASE("three agents: the ego starts 1st, 2nd, 3rd in turn; ego_first_by_start sums up") {
+  const auto track = track_named("narrow");
+  TournamentOptions o = short_options(PlannerKind::reactive, PlannerKind::reactive, 6);
+  o.agents = 3;
+  o.model = ModelKind::quadrotor;
+  o.max_steps = 5;
+  auto t = run_tournament(track, o);
+  REQUIRE(t.ok());
+  REQUIRE(t->races.size() == 6);
+  for (const RaceRecord& r : t->races) {
+    CHECK(r.ego == r.race % 3);
+    CHECK(r.v_max == std::vector<double>{1.5, 1.65, 1.8});
+    CHECK(r.initial_s[0] > r.initial_s[1]);
+    CHECK(r.initial_s[1] > r.initial_s[2]);
+  }
+  REQUIRE(t->ego_first_by_start.size() == 3);
+  int races = 0;
+  for (const auto& [wins, n] : t->ego_first_by_start) {
+    CHECK(n == 2);
+    CHECK(wins <= n);
+    races += n;
+  }
+  CHECK(races == t->starts);
+  CHECK(t->defend_chances == 2);
+  CHECK(t->overtake_chances == 4);
+}
+
+TEST_CASE("bad options are field errors") {
+  TournamentOptions o;
+  o.starts = 0;
+  o.agents = 4;
+  o.v_max_by_position = {2.0};
+  o.planner.horizon = 0;
+  const auto errors = validate(o);
+  auto has = [&](const std::string& field) {
+    for (const auto& e : errors) {
+      if (e.field == field) return true;
+    }
+    return false;
+  };
+  CHECK(has("starts"));
+  CHECK(has("agents"));
+  CHECK(has("v_max_by_position"));
+  CHECK(has("horizon"));
+  CHECK_FALSE(run_tournament(track_named("hairpin"), o).ok());
+}
+
+TEST_CASE("tournament JSON: the documented keys with their types") {
+  const auto track = track_named("hairpin");
+  TournamentOptions o = short_options(PlannerKind::reactive, PlannerKind::reactive, 2);
+  o.max_steps = 10;
+  auto t = run_tournament(track, o);
+  REQUIRE(t.ok());
+  const json d = json::parse(rapid::io::tournament_json(*track, *t));
+  CHECK(d["schema"] == "rapid.tournament/1");
+  for (const char* key :
+       {"starts", "ego_wins", "opponent_wins", "overtakes", "overtake_chances", "defends",
+        "defend_chances", "collisions", "ego_collisions", "ego_collisions_caused",
+        "ego_offtrack_steps", "ego_fallbacks", "opponent_fallbacks", "no_winner"}) {
+    CAPTURE(key);
+    CHECK(d[key].is_number_integer());
+  }
+  CHECK(d["starts"] == 2);
+  for (const char* who : {"ego", "opponent"}) {
+    for (const char* stat : {"mean", "std", "median", "p90", "max"}) {
+      CAPTURE(who);
+      CAPTURE(stat);
+      CHECK(d["solve_ms"][who][stat].is_number());
+    }
+  }
+  REQUIRE(d["ego_first_by_start"].is_array());
+  CHECK(d["ego_first_by_start"].size() == 2);
+  CHECK(d["ego_first_by_start"][0].size() == 2);
+  REQUIRE(d["races"].is_array());
+  REQUIRE(d["races"].size() == 2);
+  const json& r = d["races"][0];
+  CHECK(r["initial_states"].is_array());
+  CHECK(r["initial_states"][0].size() == 4);
+  CHECK(r["ego_ahead"].is_boolean());
+  CHECK((r["winner"].is_null() || r["winner"].is_number_integer()));
+  CHECK(r["finish_time"].is_array());
+  CHECK(r["collisions"].is_array());
+  CHECK(r["fallbacks"].is_array());
+  CHECK(r["planners"][0] == "reactive");
+}
+
+namespace {
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+int run_cli(const std::string& args, std::string* out, std::string* err) {
+  const fs::path dir = fs::temp_directory_path();
+  const std::string tag = std::to_string(::getpid());
+  const fs::path o = dir / ("rapid_tour_out_" + tag), e = dir / ("rapid_tour_err_" + tag);
+  const std::string cmd =
+      std::string("'") + RAPID_CLI + "' " + args + " >'" + o.string() + "' 2>'" + e.string() + "'";
+  const int status = std::system(cmd.c_str());
+  *out = slurp(o);
+  *err = slurp(e);
+  fs::remove(o);
+  fs::remove(e);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+}  // namespace
+
+TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad flags exit 2") {
+  const fs::path dir = fs::temp_directory_path();
+  const std::string tag = std::to_string(::getpid());
+  const fs::path j1 = dir / ("rapid_tour_1_" + tag + ".json");
+  const fs::path j2 = dir / ("rapid_tour_2_" + tag + ".json");
+  std::string out, err;
+  const std::string base =
+      "tournament --track hairpin --ego rapid --opponent reactive --starts 4 --seed 7 "
+      "--max-steps 30 --json ";
+  REQUIRE(run_cli(base + j1.string(), &out, &err) == 0);
+  CHECK(out.find("wins") != std::string::npos);
+  CHECK(out.find("overtakes") != std::string::npos);
+  CHECK(err.find("race 4/4") != std::string::npos);  // not a TTY: plain progress lines
+  REQUIRE(run_cli(base + j2.string() + " --jobs 2", &out, &err) == 0);
+  json a = json::parse(slurp(j1)), b = json::parse(slurp(j2));
+  fs::remove(j1);
+  fs::remove(j2);
+  for (json* d : {&a, &b}) {
+    d->erase("solve_ms");
+    d->erase("machine");
+    for (json& r : (*d)["races"]) r.erase("solve_ms");
+  }
+  CHECK(a == b);
+  CHECK(a["starts"] == 4);
+  CHECK(a["ego_wins"].is_number_integer());
+
+  CHECK(run_cli("tournament --ego bogus --starts 1", &out, &err) == 2);
+  CHECK(err.find("--ego") != std::string::npos);
+  CHECK(run_cli("tournament --agents 4 --starts 1", &out, &err) == 2);
+  CHECK(run_cli("tournament --starts 0", &out, &err) == 2);
+  CHECK(err.find("--starts") != std::string::npos);
+  CHECK(run_cli("tournament --track no_such_track --starts 1", &out, &err) == 2);
+  CHECK(run_cli("tournament --vmax-middle 1.6 --starts 1", &out, &err) == 2);
+
+  // --race K re-runs one race with the same starts.
+  REQUIRE(run_cli("tournament --track hairpin --ego rapid --opponent reactive --seed 7 "
+                  "--max-steps 30 --race 1",
+                  &out, &err) == 0);
+  CHECK(out.find("race 1 of seed 7") != std::string::npos);
+  const json& r1 = a["races"][1];
+  char start[64];
+  std::snprintf(start, sizeof start, "start s %.3f", r1["initial_s"][0].get<double>());
+  CHECK(out.find(start) != std::string::npos);
+}
