@@ -13,6 +13,7 @@ add_library(rapid_solver
   src/fallback.cpp
   src/rapid_planner.cpp
   src/reactive_planner.cpp
+  src/seibr_planner.cpp
   src/certificate.cpp
   src/planner.cpp
   src/simulator.cpp

@@ -104,7 +104,7 @@ class OcpTnlp final : public Ipopt::TNLP {
   OcpProblem problem_;
   std::vector<AgentLayout> layout_;
   int n_ = 0, m_ = 0, coll_row_ = 0, half_row_ = 0;  // n_: decision variables without the slacks
-  std::vector<int> soft_rows_;        // row of each slack variable n_ + k
+  std::vector<int> soft_rows_;                       // row of each slack variable n_ + k
   double max_slack_ = 0;
   std::vector<int> jac_rows_, jac_cols_, hess_rows_, hess_cols_;
   std::vector<TrackFrame> frames_;

@@ -29,6 +29,12 @@ std::vector<Error> PlannerOptions::validate() const {
   check(max_iterations >= 1 && max_iterations <= 10000, "max_iterations", "must be in [1, 10000]");
   check(finite(tolerance) && tolerance >= 1e-12 && tolerance <= 1e-1, "tolerance",
         "must be in [1e-12, 0.1]");
+  check(seibr_max_rounds >= 1 && seibr_max_rounds <= 20, "seibr_max_rounds", "must be in [1, 20]");
+  check(finite(seibr_tolerance) && seibr_tolerance >= 0, "seibr_tolerance", "must be >= 0 m");
+  check(finite(seibr_alpha_s) && seibr_alpha_s >= 0 && seibr_alpha_s <= 100, "seibr_alpha_s",
+        "must be in [0, 100]");
+  check(finite(seibr_neighbourhood) && seibr_neighbourhood >= 0, "seibr_neighbourhood",
+        "must be >= 0 m");
   check(finite(collision_prune_margin) && collision_prune_margin >= 0, "collision_prune_margin",
         "must be >= 0 m");
   return errors;

@@ -212,15 +212,19 @@ bool PlannerBase::may_meet(int i, int j, const PlanRequest& r) const {
   return d <= o.d_min + reach * (speed_bound(i, a) + speed_bound(j, b)) + o.collision_prune_margin;
 }
 
-OcpCollision PlannerBase::collision(int a, Other b, int t, double d0, bool* overlap) const {
+void PlannerBase::add_collision(std::vector<OcpCollision>& rows, int a, Other b, int t, double d0,
+                                bool* overlap) const {
   const PlannerOptions& o = setup_.options;
-  OcpCollision c;
-  c.a = a;
-  c.b = b;
-  c.t = t;
-  c.d_min = o.d_min + o.safety_margin;
+  const double d_req = o.d_min + o.safety_margin;
   if (d0 < o.d_min) *overlap = true;
-  return c;
+  rows.push_back({a, b, t, d_req, false});
+  // Already inside the margin (but not overlapping): from there d_min + margin can be out of
+  // reach in the step or two before the row applies. Keep d_min hard and the margin as a soft
+  // row, so the plan restores the margin when it can and never plans below d_min.
+  if (d0 >= o.d_min && d0 < d_req) {
+    rows.back().soft = true;
+    rows.push_back({a, b, t, o.d_min, false});
+  }
 }
 
 void PlannerBase::set_hints(OcpProblem& problem, const OcpSolution& start) const {

@@ -63,9 +63,11 @@ class PlannerBase : public Planner {
                        bool relaxed_start, Soften soften);
   void set_hints(OcpProblem& problem, const OcpSolution& start) const;
 
-  // A collision row between two agents `d0` apart now (d_min + safety_margin); sets *overlap
-  // when d0 < d_min (the snapshot violates it).
-  OcpCollision collision(int a, Other b, int t, double d0, bool* overlap) const;
+  // The collision rows between two agents `d0` apart now: d_min + safety_margin; when they are
+  // already inside the margin, that row soft plus a hard one at d_min. Sets *overlap when
+  // d0 < d_min (the snapshot violates it).
+  void add_collision(std::vector<OcpCollision>& rows, int a, Other b, int t, double d0,
+                     bool* overlap) const;
   // Called after a solve that produced a usable joint solution (for the certificate).
   virtual void after_solve(const PlanRequest& request, const Built& built,
                            const OcpSolution& solution, PlanResult& result) {}

@@ -55,7 +55,7 @@ class RapidPlanner final : public PlannerBase {
         const Eigen::VectorXd& xc = p.agents[c].x0;
         const double d0 = std::hypot(xa[0] - xc[0], xa[1] - xc[1]);
         for (int t = first; t <= p.T; ++t)
-          p.collisions.push_back(collision(a, {false, c}, t, d0, &b.relaxed_start));
+          add_collision(p.collisions, a, {false, c}, t, d0, &b.relaxed_start);
       }
     }
     return b;

@@ -33,7 +33,7 @@ class ReactivePlanner final : public PlannerBase {
           (b.predicted.back()[0] - Eigen::Vector2d((*r.states[ego_])[0], (*r.states[ego_])[1]))
               .norm();
       for (int t = first; t <= p.T; ++t)
-        p.collisions.push_back(collision(0, {true, idx}, t, d0, &b.relaxed_start));
+        add_collision(p.collisions, 0, {true, idx}, t, d0, &b.relaxed_start);
     }
     return b;
   }
@@ -61,11 +61,9 @@ Result<std::unique_ptr<Planner>> make_planner(PlannerKind kind, const RaceSetup&
     case PlannerKind::reactive:
       return detail::make_reactive_planner(setup, ego);
     case PlannerKind::seibr:
-      break;
+      return detail::make_seibr_planner(setup, ego);
   }
-  return make_error(ErrorCode::out_of_range,
-                    std::string("planner '") + to_string(kind) + "' is not available yet",
-                    "planner");
+  return make_error(ErrorCode::out_of_range, "unknown planner kind", "planner");
 }
 
 }  // namespace rapid::solver

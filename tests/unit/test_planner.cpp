@@ -399,9 +399,7 @@ TEST_CASE("make_planner: an invalid RaceSetup is an Error naming the field") {
     CHECK(field_of(s, -1) == "ego");
     CHECK(make_planner(kind, s, 1).ok());
   }
-  auto seibr = make_planner(PlannerKind::seibr, setup_of("oval", 2), 0);
-  REQUIRE_FALSE(seibr.ok());
-  CHECK(seibr.error().field == "planner");
+  CHECK(make_planner(PlannerKind::seibr, setup_of("oval", 2), 0).ok());
 }
 
 TEST_CASE("PlannerOptions::validate lists every bad field at once") {

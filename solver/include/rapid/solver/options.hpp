@@ -40,6 +40,17 @@ struct PlannerOptions {
   // margin cannot meet within the horizon: their collision constraints are not built [m].
   double collision_prune_margin = 0.5;
 
+  // SE-IBR, the paper's baseline (docs/seibr.md). Each step: rounds of best responses, every
+  // iterated agent once per round, the ego last, until no plan moves more than seibr_tolerance or
+  // seibr_max_rounds.
+  int seibr_max_rounds = 3;       // public implementations use 2 to 3 for racing
+  double seibr_tolerance = 0.01;  // [m] largest position change in a round that counts as "stopped"
+  // Weight of the sensitivity term: 1 is "maximise my progress minus the opponent's" [1].
+  double seibr_alpha_s = 1.0;
+  // Opponents within this distance of the ego are iterated and enter its sensitivity term;
+  // the others are obstacles at constant velocity (the T-RO version's neighbourhood) [m].
+  double seibr_neighbourhood = 3.0;
+
   std::vector<Error> validate() const;
 };
 
