@@ -350,6 +350,8 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   result.solver_status = step.report.status;
   result.retried = step.retried;
   result.iterations = step.iterations;
+  result.rounds = step.rounds;
+  result.converged_rounds = step.converged_rounds;
   result.constraint_violation = step.report.constraint_violation;
   result.plans = step.plans;
   result.progress.assign(setup_.agents.size(), std::nullopt);

@@ -44,6 +44,8 @@ class PlannerBase : public Planner {
     SolveReport report;                   // of the attempt whose plan is used
     int iterations = 0;
     bool retried = false;
+    int rounds = 1;
+    bool converged_rounds = true;
   };
   // Default: build() one problem, warm start from the previous solution, solve_problem().
   virtual StepSolve solve_step(const PlanRequest& request, const SolveSettings& settings);

@@ -87,7 +87,9 @@ class SeibrPlanner final : public PlannerBase {
     for (int j : fixed) fixed_paths.push_back(predict(j, r));
 
     bool ego_usable = false;
+    step.converged_rounds = false;
     for (int round = 0; round < o.seibr_max_rounds; ++round) {
+      step.rounds = round + 1;
       double moved = 0;
       for (size_t m = 0; m < members.size(); ++m) {
         Member& me = members[m];
@@ -131,7 +133,10 @@ class SeibrPlanner final : public PlannerBase {
             step.usable = PlanStatus::solved_relaxed;
         }
       }
-      if (moved <= o.seibr_tolerance) break;
+      if (moved <= o.seibr_tolerance) {
+        step.converged_rounds = true;
+        break;
+      }
     }
     if (!ego_usable) step.usable.reset();
     for (Member& me : members) {

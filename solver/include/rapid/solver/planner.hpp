@@ -102,7 +102,11 @@ struct PlanResult {
   std::string solver_status;  // Ipopt's own status of the solve whose plan came back
   // The nominal problem failed and the soft one was solved after it (iterations count both).
   bool retried = false;
-  int iterations = 0;
+  int iterations = 0;  // Ipopt iterations of every solve of this step
+  // SE-IBR: rounds of best responses run, and whether they stopped because the plans stopped
+  // changing (seibr_tolerance) rather than at seibr_max_rounds. Other planners: 1 and true.
+  int rounds = 1;
+  bool converged_rounds = true;
   double constraint_violation = 0;  // of the solver's final iterate (unscaled, max norm)
   double plan_violation = 0;        // of the returned plan, by our own check (0: safe)
   double solve_ms = 0;              // wall time of the whole plan() call
