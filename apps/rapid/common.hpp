@@ -24,6 +24,7 @@ enum ExitCode : int {
 void add_tracks_command(CLI::App& app, int* code);
 void add_sim_command(CLI::App& app, int* code);
 void add_bench_command(CLI::App& app, int* code);
+void add_tournament_command(CLI::App& app, int* code);
 
 // Prints "rapid <command>: error: <message>" on stderr; returns kExitUsage.
 int usage_error(const std::string& command, const std::string& message);

@@ -5,10 +5,6 @@
 
 #include "common.hpp"
 
-namespace rapid::cli {
-void add_tournament_command(CLI::App& app, int* code);  // cmd_tournament.cpp
-}  // namespace rapid::cli
-
 int main(int argc, char** argv) {
   CLI::App app{"rapid: multi-agent racing planner (RAPID, reactive MPC, SE-IBR)", "rapid"};
   app.require_subcommand(1);
