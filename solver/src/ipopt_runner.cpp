@@ -61,6 +61,9 @@ void apply_options(Ipopt::IpoptApplication& app, const SolveSettings& s) {
   o.SetNumericValue("tol", s.tolerance);
   o.SetNumericValue("acceptable_tol", 1e-4);
   o.SetIntegerValue("acceptable_iter", 5);
+  // An "acceptable" stop must still be feasible: the default 1e-2 let plans exceed the
+  // quadrotor's speed bound by millimetres per second (the simulator had to clamp them).
+  o.SetNumericValue("acceptable_constr_viol_tol", 1e-6);
   o.SetNumericValue("constr_viol_tol", 1e-6);
   o.SetNumericValue("max_cpu_time", 1e6);  // deadlines are wall time, enforced by the TNLP
   // Each MUMPS call has a large fixed cost here (Debian's MUMPS 5.5 recomputes its save/restore
