@@ -13,8 +13,10 @@ struct PlannerOptions {
   double d_min = 0.3;  // collision distance between two agents' centres [m]
   // Planners keep d_min + safety_margin between centres in their plans: what one planner predicts
   // of the others is never exactly what they do, and plans that touch d_min exactly (the
-  // attraction term pushes them there) would dip below it in closed loop (measured: 0.28 m).
-  double safety_margin = 0.05;  // [m]
+  // attraction term pushes them there) dip below it in closed loop (measured: 0.28 m with no
+  // margin). 0.1 m: RAPID against SE-IBR on hairpin (seeds 7 and 11, 12 races each) had 14 and 50
+  // collision events with 0.05 m, 2 and 0 with 0.1 m, at equal wins.
+  double safety_margin = 0.1;  // [m]
 
   // Algorithm 1 (adaptive aggressiveness): alpha = alpha_inactive when
   //   sum_i d(x_ego, x_i)^2 > (N - 1) * active_threshold_m2, else alpha_active.
