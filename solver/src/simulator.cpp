@@ -15,21 +15,6 @@ constexpr double kClampTolerance = 1e-6;
 
 // Top 53 bits of the engine as a double in [0, 1): unlike std::uniform_real_distribution this is
 // the same on every standard library, so a seed gives the same grid everywhere.
-double unit_draw(std::mt19937_64& rng) {
-  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
-}
-
-Eigen::VectorXd grid_state(ModelKind model, const Eigen::Vector2d& p, double heading,
-                           double speed) {
-  if (model == ModelKind::dubins) {
-    Eigen::VectorXd x(4);
-    x << p.x(), p.y(), speed, heading;
-    return x;
-  }
-  Eigen::VectorXd x(6);
-  x << p.x(), p.y(), kGridAltitude, 0.0, 0.0, heading;
-  return x;
-}
 
 // Closed tracks: the representative of a wrapped s in [ref - length / 2, ref + length / 2).
 double unwrap_near(const Track& track, double s, double ref) {
@@ -92,6 +77,18 @@ bool usable_first_control(const PlanResult& plan, int ego, int nu) {
 
 }  // namespace
 
+Eigen::VectorXd start_state(ModelKind model, const Eigen::Vector2d& p, double heading,
+                            double speed) {
+  if (model == ModelKind::dubins) {
+    Eigen::VectorXd x(4);
+    x << p.x(), p.y(), speed, heading;
+    return x;
+  }
+  Eigen::VectorXd x(6);
+  x << p.x(), p.y(), kGridAltitude, 0.0, 0.0, heading;
+  return x;
+}
+
 std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<AgentSpec>& agents,
                                          const GridOptions& grid, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -104,7 +101,7 @@ std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<A
     const double s = front - static_cast<double>(k) * grid.gap + ds;
     const double e = (k % 2 == 0 ? grid.lateral : -grid.lateral) + de;
     const Eigen::Vector2d p = track.position(s) + e * track.normal(s);
-    states.push_back(grid_state(agents[k].model, p, track.heading(s), grid.speed));
+    states.push_back(start_state(agents[k].model, p, track.heading(s), grid.speed));
   }
   return states;
 }

@@ -11,9 +11,6 @@ namespace {
 
 // Top 53 bits as a double in [0, 1): the same on every standard library (unlike
 // std::uniform_real_distribution), so a seed gives the same starts everywhere.
-double unit_draw(std::mt19937_64& rng) {
-  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
-}
 
 double uniform(std::mt19937_64& rng, double lo, double hi) {
   return lo + (hi - lo) * unit_draw(rng);
@@ -61,18 +58,6 @@ bool placed_on_track(const Track& track, double s, double e, double radius, doub
   const TrackFrame frame = track.locate(p.x(), p.y());
   return frame.converged && std::abs(arc_difference(track, frame.s, s)) < 0.05 &&
          std::abs(frame.e - e) < 0.05;
-}
-
-Eigen::VectorXd start_state(ModelKind model, const Eigen::Vector2d& p, double heading,
-                            double speed) {
-  if (model == ModelKind::dubins) {
-    Eigen::VectorXd x(4);
-    x << p.x(), p.y(), speed, heading;
-    return x;
-  }
-  Eigen::VectorXd x(6);
-  x << p.x(), p.y(), kGridAltitude, 0.0, 0.0, heading;
-  return x;
 }
 
 // The arc length gap g > 0 behind s_front at which a point at lateral offset e is `distance`

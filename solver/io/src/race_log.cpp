@@ -5,6 +5,8 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "json_util.hpp"
+
 #include "rapid/io/svg.hpp"
 
 namespace rapid::io {
@@ -15,20 +17,9 @@ using nlohmann::json;
 using solver::SimResult;
 using solver::Simulator;
 
-json number_or_null(double v) {
-  return std::isfinite(v) ? json(v) : json(nullptr);
-}
-
-json vector_json(const Eigen::VectorXd& v) {
-  json out = json::array();
-  for (Eigen::Index k = 0; k < v.size(); ++k) out.push_back(number_or_null(v(k)));
-  return out;
-}
-
-json summary_json(const solver::Summary& s) {
-  return json{{"count", s.count}, {"mean", s.mean}, {"std", s.std}, {"median", s.median},
-              {"p90", s.p90},     {"max", s.max},   {"min", s.min}};
-}
+using detail::number_or_null;
+using detail::summary_json;
+using detail::vector_json;
 
 json trajectory_json(const solver::Trajectory& t) {
   json states = json::array(), controls = json::array();

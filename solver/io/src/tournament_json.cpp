@@ -4,9 +4,11 @@
 #include <cstdint>
 #include <limits>
 #include <nlohmann/json.hpp>
+
 #include <optional>
 #include <stdexcept>
 #include <thread>
+#include "json_util.hpp"
 
 namespace rapid::io {
 
@@ -14,20 +16,9 @@ namespace {
 
 using nlohmann::json;
 
-json number_or_null(double v) {
-  return std::isfinite(v) ? json(v) : json(nullptr);
-}
-
-json vector_json(const Eigen::VectorXd& v) {
-  json out = json::array();
-  for (Eigen::Index k = 0; k < v.size(); ++k) out.push_back(number_or_null(v(k)));
-  return out;
-}
-
-json summary_json(const solver::Summary& s) {
-  return json{{"count", s.count}, {"mean", s.mean}, {"std", s.std}, {"median", s.median},
-              {"p90", s.p90},     {"max", s.max},   {"min", s.min}};
-}
+using detail::number_or_null;
+using detail::summary_json;
+using detail::vector_json;
 
 json optional_int(const std::optional<int>& v) {
   return v ? json(*v) : json(nullptr);

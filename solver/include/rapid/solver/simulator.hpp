@@ -8,6 +8,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -35,6 +36,17 @@ struct GridOptions {
 
 // Altitude of a quadrotor on the grid [m] (held during the race: vz is bounded to zero).
 inline constexpr double kGridAltitude = 0.5;
+
+// A starting state at position p with the given heading: Dubins at `speed`, quadrotor at rest at
+// kGridAltitude, level.
+Eigen::VectorXd start_state(ModelKind model, const Eigen::Vector2d& p, double heading,
+                            double speed);
+
+// A double in [0, 1) from the top 53 bits of one draw: the same on every standard library
+// (std::uniform_real_distribution is not).
+inline double unit_draw(std::mt19937_64& rng) {
+  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
+}
 
 struct SimOptions {
   int max_steps = 600;  // a race still running after this many steps is stalled and ends
