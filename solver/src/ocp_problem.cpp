@@ -78,6 +78,21 @@ OcpSolution::AgentPart cold_guess(const Track& track, const OcpAgent& agent, int
   return part;
 }
 
+namespace {
+// Multipliers keyed by step move one step earlier; the last step's stay as they were.
+template <typename Part>
+void shift_keyed(const std::vector<Part>& previous, int T, std::vector<Part>& out) {
+  for (const Part& part : previous) {
+    if (part.t >= 2) {
+      Part moved = part;
+      moved.t = part.t - 1;
+      out.push_back(moved);
+    }
+    if (part.t == T) out.push_back(part);
+  }
+}
+}  // namespace
+
 OcpSolution shift_solution(const OcpSolution& previous, const OcpProblem& next) {
   const int T = next.T;
   OcpSolution out;
@@ -116,22 +131,8 @@ OcpSolution shift_solution(const OcpSolution& previous, const OcpProblem& next) 
     out.agents.push_back(std::move(p));
   }
   if (out.has_duals) {
-    for (const auto& c : previous.collisions) {
-      if (c.t >= 2) {
-        auto moved = c;
-        moved.t = c.t - 1;
-        out.collisions.push_back(moved);
-      }
-      if (c.t == T) out.collisions.push_back(c);
-    }
-    for (const auto& h : previous.half_planes) {
-      if (h.t >= 2) {
-        auto moved = h;
-        moved.t = h.t - 1;
-        out.half_planes.push_back(moved);
-      }
-      if (h.t == T) out.half_planes.push_back(h);
-    }
+    shift_keyed(previous.collisions, T, out.collisions);
+    shift_keyed(previous.half_planes, T, out.half_planes);
   }
   return out;
 }

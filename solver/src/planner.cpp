@@ -165,6 +165,14 @@ void PlannerBase::update_progress(const PlanRequest& r) {
   }
 }
 
+OcpProblem PlannerBase::empty_problem() const {
+  OcpProblem p;
+  p.T = setup_.options.horizon;
+  p.dt = setup_.options.dt;
+  p.track = setup_.track.get();
+  return p;
+}
+
 OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0, bool* relaxed) const {
   OcpAgent a;
   a.id = i;

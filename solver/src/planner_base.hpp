@@ -34,6 +34,8 @@ class PlannerBase : public Planner {
     bool relaxed_start = false;
   };
   virtual Built build(const PlanRequest& request) = 0;
+  // An empty problem with this race's horizon, step and track.
+  OcpProblem empty_problem() const;
   // One step's solve: what plan() turns into a PlanResult. `plans` are race-indexed.
   struct StepSolve {
     Built built;

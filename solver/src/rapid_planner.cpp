@@ -28,10 +28,9 @@ class RapidPlanner final : public PlannerBase {
  private:
   Built build(const PlanRequest& r) override {
     Built b;
+    b.problem = empty_problem();
     OcpProblem& p = b.problem;
     const PlannerOptions& o = setup_.options;
-    p.T = o.horizon;
-    p.dt = o.dt;
     std::vector<Eigen::Vector2d> now;
     for (size_t i = 0; i < r.states.size(); ++i) {
       if (!r.states[i]) continue;

@@ -17,10 +17,8 @@ class ReactivePlanner final : public PlannerBase {
  private:
   Built build(const PlanRequest& r) override {
     Built b;
+    b.problem = empty_problem();
     OcpProblem& p = b.problem;
-    const PlannerOptions& o = setup_.options;
-    p.T = o.horizon;
-    p.dt = o.dt;
     p.agents.push_back(make_agent(ego_, *r.states[ego_], &b.relaxed_start));
     const int first = std::max(1, models_[ego_]->position_lag());
     for (size_t j = 0; j < r.states.size(); ++j) {

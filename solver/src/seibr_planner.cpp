@@ -68,10 +68,7 @@ class SeibrPlanner final : public PlannerBase {
       Member m;
       m.id = id;
       m.agent = make_agent(id, *r.states[id], &m.relaxed_start);
-      OcpProblem single;
-      single.T = T;
-      single.dt = o.dt;
-      single.track = setup_.track.get();
+      OcpProblem single = empty_problem();
       single.agents.push_back(m.agent);
       const bool warm = o.warm_start && warm_br_[id].has_value();
       m.solution = shift_solution(warm ? *warm_br_[id] : OcpSolution{}, single);
@@ -176,11 +173,7 @@ class SeibrPlanner final : public PlannerBase {
                                    const std::vector<int>& other_ids,
                                    const std::vector<std::vector<Eigen::Vector2d>>& fixed_paths,
                                    const std::vector<int>& fixed_ids, const PlanRequest& r) {
-    const PlannerOptions& o = setup_.options;
-    OcpProblem p;
-    p.T = o.horizon;
-    p.dt = o.dt;
-    p.track = setup_.track.get();
+    OcpProblem p = empty_problem();
     p.agents.push_back(me);
     const int first = std::max(1, me.model->position_lag());
     const Eigen::Vector2d p0(me.x0[0], me.x0[1]);

@@ -13,16 +13,13 @@
 #include "rapid/solver/builtin_tracks.hpp"
 #include "rapid/solver/planner.hpp"
 #include "rapid/solver/simulator.hpp"
+#include "support/scene.hpp"
 
 using namespace rapid::solver;
 
 namespace {
 
-std::shared_ptr<const Track> track_named(const std::string& name) {
-  auto t = builtin_track(name);
-  REQUIRE(t.ok());
-  return std::make_shared<const Track>(std::move(t).value());
-}
+using rapid::test::track_named;
 
 struct Scenario {
   std::string track;

@@ -22,6 +22,7 @@
 #include "ocp_tnlp.hpp"
 #include "rapid/solver/builtin_tracks.hpp"
 #include "rapid/solver/dynamics.hpp"
+#include "support/scene.hpp"
 
 using namespace rapid::solver;
 using namespace rapid::solver::detail;
@@ -44,11 +45,7 @@ struct Component {
   double tol = 1e-5;  // on |exact - fd| / max(1, |exact|)
 };
 
-std::shared_ptr<const Track> track_named(const std::string& name) {
-  auto t = builtin_track(name);
-  REQUIRE(t.ok());
-  return std::make_shared<const Track>(std::move(t).value());
-}
+using rapid::test::track_named;
 
 Component dynamics_component(ModelKind kind, std::mt19937_64& rng) {
   auto model = make_dynamics(kind);

@@ -12,23 +12,16 @@
 #include "rapid/solver/builtin_tracks.hpp"
 #include "rapid/solver/planner.hpp"
 #include "rapid/solver/simulator.hpp"
+#include "support/scene.hpp"
 
 using namespace rapid::solver;
 
 namespace {
 
 std::shared_ptr<const Track> oval() {
-  auto t = builtin_track("oval");
-  REQUIRE(t.ok());
-  return std::make_shared<const Track>(std::move(t).value());
+  return rapid::test::track_named("oval");
 }
-
-Eigen::VectorXd car(const Track& track, double s, double e, double v) {
-  const Eigen::Vector2d p = track.position(s) + e * track.normal(s);
-  Eigen::VectorXd x(4);
-  x << p.x(), p.y(), v, track.heading(s);
-  return x;
-}
+using rapid::test::car;
 
 AgentSpec agent(const std::string& id, double v_max) {
   AgentSpec a;
