@@ -1,0 +1,203 @@
+"""The WebSocket /api/v1/races/{id}/stream: the plan exchange (answers in order, errors by id)
+and watch mode (replay from a seq, plan_served for plans of other clients over HTTP, sim_step and
+sim_state during a simulation, race_deleted). Needs the websocket module (/usr/bin/python3 with
+python3-websocket)."""
+from __future__ import annotations
+
+import json
+import threading
+import time
+import unittest
+from typing import Any, Dict, List
+
+from checks import HAIRPIN_GRID, RaceInfo, drive, plan_problems, same, diff
+from harness import DaemonTestCase, RapidClient, RapidError, have_websocket
+
+AGENTS = [{"id": "a0", "model": "dubins", "v_max": 2.4, "initial_state": HAIRPIN_GRID[0]},
+          {"id": "a1", "model": "dubins", "v_max": 2.5, "initial_state": HAIRPIN_GRID[1]}]
+STATES = {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]}
+
+
+@unittest.skipUnless(have_websocket(), "no websocket module (use /usr/bin/python3)")
+class StreamTest(DaemonTestCase):
+
+    def new_race(self, **kw: Any) -> str:
+        return self.client.create_race(track="hairpin", agents=AGENTS, **kw)
+
+    def test_plan_exchange_closed_loop(self):
+        race_id = self.new_race()
+        info = RaceInfo(self.client, race_id)
+        with self.client.stream(race_id) as ws:
+            out = drive(self.client, info, {k: list(v) for k, v in STATES.items()}, 30,
+                        stream=ws, certify_every=10)
+        bad = [p for _, _, p in out if p]
+        self.assertFalse(bad, bad[:3])
+        for req, ans, _ in out:
+            self.assertEqual(ans["type"], "plan")
+            self.assertIn("id", ans)
+        # WebSocket plans are logged like HTTP ones.
+        plans = [r for r in self.client.log(race_id) if r["kind"] == "plan"]
+        self.assertEqual(len(plans), len(out))
+        for rec, (_, ans, _) in zip(plans, out):
+            body = {k: v for k, v in ans.items() if k not in ("type", "id")}
+            self.assertTrue(same(rec["response"], body), diff(rec["response"], body))
+
+    def test_pipelined_requests_answered_in_order_and_errors_by_id(self):
+        race_id = self.new_race()
+        with self.client.stream(race_id) as ws:
+            ids = [ws.send_plan(STATES, ego="a0", stamp=0.0, id=7),
+                   ws.send_plan({"a0": [2.5, 0.35, 1.0]}, id=8),
+                   ws.send_plan(STATES, ego="a1", stamp=0.0, id=9),
+                   ws.send_plan(STATES, ego="nobody", id=10)]
+            got = [ws.recv(timeout=30) for _ in ids]
+            self.assertEqual([m.get("id") for m in got], ids, got)
+            self.assertEqual([m["type"] for m in got], ["plan", "error", "plan", "error"])
+            self.assertEqual(got[0]["ego"], "a0")
+            self.assertEqual(got[2]["ego"], "a1")
+            self.assertEqual(got[1]["error"]["code"], "wrong_size")
+            self.assertEqual(got[1]["error"]["field"], "states.a0")
+            self.assertEqual(got[3]["error"]["code"], "unknown_agent")
+            self.assertEqual(got[3]["error"]["field"], "ego")
+            for m in (got[0], got[2]):
+                info = RaceInfo(self.client, race_id)
+                body = {k: v for k, v in m.items() if k not in ("type", "id")}
+                self.assertFalse(plan_problems(body, STATES, body["ego"], info))
+            # Still usable after errors.
+            with self.assertRaises(RapidError) as ctx:
+                ws.plan({"a0": [1e3, 0, 1, 0], "a1": HAIRPIN_GRID[1]})
+            self.assertEqual(ctx.exception.code, "implausible_state")
+            self.assertEqual(ws.plan(STATES)["ego"], "a0")
+
+    def test_malformed_message_gets_an_error(self):
+        race_id = self.new_race()
+        with self.client.stream(race_id) as ws:
+            ws.ws.send("this is not json")
+            msg = ws.recv(timeout=10)
+            self.assertEqual(msg["type"], "error", msg)
+            self.assertEqual(msg["error"]["code"], "malformed_json", msg)
+            ws.send({"type": "fly", "id": 3})
+            msg = ws.recv(timeout=10)
+            self.assertEqual(msg["type"], "error", msg)
+            # Still answers plans.
+            self.assertEqual(ws.plan(STATES)["type"], "plan")
+
+    def test_unknown_race_is_refused(self):
+        with self.assertRaises(RapidError) as ctx:
+            self.client.stream("r000000000000").close()
+        self.assertEqual(ctx.exception.status, 404)
+
+    def test_watch_sees_http_plans_replay_sim_and_delete(self):
+        race_id = self.new_race(simulation={"max_steps": 30})
+        # Two plans before the watcher: replayed from seq 0.
+        early = [self.client.plan(race_id, STATES, ego=e, stamp=0.0) for e in ("a0", "a1")]
+        seen: List[Dict[str, Any]] = []
+        ready = threading.Event()
+        errors: List[BaseException] = []
+
+        def watcher() -> None:
+            try:
+                with self.client.stream(race_id, timeout=60) as ws:
+                    for msg in ws.watch(from_seq=0, timeout=30):
+                        seen.append(msg)
+                        if len(seen) == 2:
+                            ready.set()
+                        if msg.get("type") == "race_deleted":
+                            break
+            except BaseException as exc:  # noqa: BLE001 - reported by the test thread
+                errors.append(exc)
+            finally:
+                ready.set()
+
+        t = threading.Thread(target=watcher)
+        t.start()
+        self.assertTrue(ready.wait(30), "no replay within 30 s")
+        self.assertFalse(errors, errors)
+        replay = seen[:2]
+        self.assertEqual([m["type"] for m in replay], ["plan_served", "plan_served"], replay)
+        for m, ans in zip(replay, early):
+            self.assertIn("seq", m)
+            self.assertTrue(same(m["response"], ans), diff(m["response"], ans))
+        # A plan from another HTTP client.
+        other = RapidClient(self.daemon.url)
+        try:
+            live = other.plan(race_id, STATES, ego="a0", stamp=0.5)
+        finally:
+            other.close()
+        deadline = time.monotonic() + 20
+        while len(seen) < 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        self.assertGreaterEqual(len(seen), 3, seen)
+        self.assertEqual(seen[2]["type"], "plan_served")
+        self.assertTrue(same(seen[2]["response"], live), diff(seen[2]["response"], live))
+        self.assertEqual(seen[2]["request"]["stamp"], 0.5)
+        self.assertGreater(seen[2]["seq"], replay[1]["seq"])
+        # A simulation: sim_state changes and sim_step messages.
+        self.client.start(race_id, realtime=False)
+        self.client.wait_simulation(race_id, timeout=120)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and \
+                not any(m.get("type") == "sim_state" and m.get("state") == "finished" for m in seen):
+            time.sleep(0.05)
+        steps = [m for m in seen if m["type"] == "sim_step"]
+        states = [m for m in seen if m["type"] == "sim_state"]
+        self.assertEqual(len(steps), 30, [m["type"] for m in seen])
+        self.assertEqual([m["step"] for m in steps], list(range(steps[0]["step"], steps[0]["step"] + 30)))
+        for m in steps:
+            for key in ("seq", "step", "time", "states", "controls", "plans", "status", "solve_ms",
+                        "alpha", "progress", "offtrack", "collisions", "finished"):
+                self.assertIn(key, m, f"sim_step lacks {key}: {sorted(m)}")
+            self.assertEqual(set(m["states"]), {"a0", "a1"})
+        self.assertTrue(states, "no sim_state message")
+        self.assertIn("running", [m.get("state") for m in states], states)
+        self.assertEqual(states[-1].get("state"), "finished", states)
+        seqs = [m["seq"] for m in seen if "seq" in m]
+        self.assertEqual(seqs, sorted(seqs))
+        # Deletion ends the watch.
+        self.client.delete_race(race_id)
+        t.join(30)
+        self.assertFalse(t.is_alive(), "watch did not end after the race was deleted")
+        self.assertEqual(seen[-1]["type"], "race_deleted", seen[-1])
+
+    def test_watch_from_later_seq_and_ws_plans_of_another_connection(self):
+        race_id = self.new_race()
+        for k in range(4):
+            self.client.plan(race_id, STATES, stamp=float(k))
+        log = list(self.client.log(race_id))
+        third = log[2]["seq"]
+        with self.client.stream(race_id) as watcher, self.client.stream(race_id) as planner:
+            got = []
+            it = watcher.watch(from_seq=third, timeout=10)
+            for _ in range(2):
+                got.append(next(it))
+            self.assertEqual([m["seq"] for m in got], [r["seq"] for r in log[2:]])
+            self.assertEqual([m["request"]["stamp"] for m in got], [2.0, 3.0])
+            ans = planner.plan(STATES, stamp=9.0)
+            msg = next(it)
+            self.assertEqual(msg["type"], "plan_served")
+            self.assertEqual(msg["request"]["stamp"], 9.0)
+            body = {k: v for k, v in ans.items() if k not in ("type", "id")}
+            self.assertTrue(same(msg["response"], body), diff(msg["response"], body))
+
+    def test_log_route_matches_watch_replay(self):
+        race_id = self.new_race()
+        for k in range(3):
+            self.client.plan(race_id, STATES, stamp=float(k))
+        log = list(self.client.log(race_id))
+        self.assertEqual([r["kind"] for r in log], ["plan"] * 3)
+        with self.client.stream(race_id) as ws:
+            it = ws.watch(from_seq=0, timeout=10)
+            replay = [next(it) for _ in range(3)]
+        for rec, msg in zip(log, replay):
+            self.assertEqual(rec["seq"], msg["seq"])
+            self.assertTrue(same(rec["request"], msg["request"]), diff(rec["request"], msg["request"]))
+            self.assertTrue(same(rec["response"], msg["response"]))
+        # ?from and ?limit
+        self.assertEqual([r["seq"] for r in self.client.log(race_id, from_seq=log[1]["seq"])],
+                         [r["seq"] for r in log[1:]])
+        self.assertEqual([r["seq"] for r in self.client.log(race_id, limit=2)],
+                         [r["seq"] for r in log[:2]])
+        self.assertEqual(list(self.client.log(race_id, from_seq=log[-1]["seq"] + 1)), [])
+
+
+if __name__ == "__main__":
+    unittest.main()
