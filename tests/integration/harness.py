@@ -238,9 +238,11 @@ def curl(daemon: Daemon, method: str, path: str, body: Optional[str] = None,
         cmd += ["-H", f"Content-Type: {content_type}"]
         cmd += ["--data-binary", "@" + data_file if data_file else body]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
-    if out.returncode != 0:
-        raise DaemonError(f"curl failed ({out.returncode}): {out.stderr}\n{daemon.describe()}")
     text, _, code = out.stdout.rpartition("\n")
+    # A daemon that answers before reading a whole (too large) body and closes makes curl report
+    # a send error after the answer: the answer counts.
+    if out.returncode != 0 and (not code.strip().isdigit() or int(code) == 0):
+        raise DaemonError(f"curl failed ({out.returncode}): {out.stderr}\n{daemon.describe()}")
     resp_headers: Dict[str, str] = {}
     try:
         with open(hdr_file) as f:

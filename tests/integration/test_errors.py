@@ -481,11 +481,11 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
 
 class LimitErrorTest(ErrorAssertions, unittest.TestCase):
     """Errors that need small limits: 429 too_many_requests (queue_per_race 1), 503 overloaded
-    (max_connections 4), from a config file (--config)."""
+    (max_connections 8), from a config file (--config)."""
 
     @classmethod
     def setUpClass(cls) -> None:
-        cls.daemon = Daemon(config={"limits": {"queue_per_race": 1, "max_connections": 6}})
+        cls.daemon = Daemon(config={"limits": {"queue_per_race": 1, "max_connections": 8}})
         try:
             cls.daemon.start()
         except BaseException as exc:
@@ -502,7 +502,7 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
     def test_config_is_reported(self):
         limits = self.client.info()["limits"]
         self.assertEqual(limits["queue_per_race"], 1, limits)
-        self.assertEqual(limits["max_connections"], 6, limits)
+        self.assertEqual(limits["max_connections"], 8, limits)
 
     def test_too_many_requests(self):
         agents = [{"id": f"a{k}", "model": "dubins"} for k in range(6)]
@@ -539,7 +539,7 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
 
         socks = []
         try:
-            for _ in range(12):
+            for _ in range(16):
                 s = socket.create_connection(("127.0.0.1", self.daemon.port), timeout=5)
                 socks.append(s)
             time.sleep(0.3)

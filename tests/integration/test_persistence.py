@@ -183,7 +183,7 @@ class PersistenceTest(unittest.TestCase):
         self.daemon.start()
         self._check_restored(before)
 
-    def test_sigterm_while_simulating_and_streaming(self):
+    def test_sigterm_while_simulating(self):
         c = self.client
         race_id = c.create_race(track="oval", agents=[{"id": "a", "model": "dubins"},
                                                       {"id": "b", "model": "dubins"}],
