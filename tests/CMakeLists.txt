@@ -28,3 +28,14 @@ target_link_libraries(test_derivatives PRIVATE PkgConfig::IPOPT)
 target_link_libraries(test_certificate PRIVATE PkgConfig::IPOPT)
 add_dependencies(test_cli rapid)
 add_dependencies(test_tournament rapid)
+
+# The store links no solver: its own executable. SQLite directly too, to tamper with files.
+find_package(SQLite3 REQUIRED)
+add_executable(test_store unit/test_store.cpp)
+target_link_libraries(test_store PRIVATE rapid_doctest_main rapid::store doctest::doctest
+                                         SQLite::SQLite3 Threads::Threads)
+add_test(NAME test_store COMMAND test_store)
+
+# Micro-benchmark of the store's hot path (not a test): prints JSON.
+add_executable(bench_store bench/bench_store.cpp)
+target_link_libraries(bench_store PRIVATE rapid::store)
