@@ -109,8 +109,9 @@ class Store {
   // failure.
   std::int64_t log_size(const std::string& race_id, std::string* error = nullptr);
   // Visits the records with seq >= from_seq in seq order, at most `limit` of them (negative: no
-  // limit). Reads in chunks: records appended meanwhile may be seen, and a clear_log meanwhile
-  // ends the visit early. false on failure; an unknown race visits nothing and returns true.
+  // limit). Reads in chunks, not one snapshot: records appended meanwhile may be seen; after a
+  // clear_log meanwhile the visit goes on with the new log from the seq it had reached (usually
+  // nothing yet, so it ends). false on failure; an unknown race visits nothing and returns true.
   bool read_log(const std::string& race_id, std::int64_t from_seq, std::int64_t limit,
                 const LogVisitor& visit, std::string* error = nullptr);
   // Empties a race's log (a simulation reset); the next append gets seq 1. false: no such race or
