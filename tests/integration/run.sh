@@ -12,4 +12,10 @@ if ! "$python" -c "import websocket" 2>/dev/null; then
   echo "warning: $python has no websocket module (apt-get install python3-websocket): WebSocket tests will be skipped" >&2
 fi
 cd "$repo"
+# No daemon binary would skip every test: that is a failure here, not a pass.
+if ! bin=$(cd "$here" && "$python" -c "import harness, sys; b = harness.find_binary(); print(b or ''); sys.exit(0 if b else 1)"); then
+  echo "error: no rapid binary with a serve subcommand (set RAPID_BIN, or build build/release)" >&2
+  exit 2
+fi
+echo "daemon binary: $bin" >&2
 exec "$python" -m unittest discover -s tests/integration -t tests/integration -v "$@"
