@@ -1,7 +1,9 @@
 #include "rapid/solver/simulator.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
+#include <cstddef>
 #include <limits>
 #include <numeric>
 #include <random>
@@ -106,9 +108,9 @@ std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<A
   return states;
 }
 
-Result<Simulator> Simulator::create(std::shared_ptr<const Track> track,
-                                    std::vector<SimAgent> agents, PlannerOptions options,
-                                    SimOptions sim, PlannerFactory factory) {
+Result<SimSession> SimSession::create(std::shared_ptr<const Track> track,
+                                      std::vector<SimAgent> agents, PlannerOptions options,
+                                      SimOptions sim, PlannerFactory factory) {
   if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
   if (agents.empty()) {
     return make_error(ErrorCode::invalid_argument, "a race needs at least one agent", "agents");
@@ -131,7 +133,7 @@ Result<Simulator> Simulator::create(std::shared_ptr<const Track> track,
                       "grid");
   }
 
-  Simulator out;
+  SimSession out;
   std::vector<AgentSpec> specs;
   for (const SimAgent& a : agents) {
     specs.push_back(a.spec);
@@ -169,148 +171,198 @@ Result<Simulator> Simulator::create(std::shared_ptr<const Track> track,
   out.agents_ = std::move(agents);
   out.options_ = std::move(options);
   out.sim_ = std::move(sim);
+  out.reset();
   return out;
 }
 
-SimResult Simulator::run() {
+void SimSession::reset() {
+  const Track& track = *track_;
+  const int n = static_cast<int>(agents_.size());
+  const double finish_s = track.finish_s();
+  for (auto& planner : planners_) planner->reset();
+
+  partial_ = SimResult{};
+  partial_.agents.resize(n);
+  for (int i = 0; i < n; ++i) {
+    partial_.agents[i].id = agents_[i].spec.id;
+    partial_.agents[i].planner = to_string(agents_[i].planner);
+  }
+
+  steps_ = 0;
+  states_ = initial_;
+  progress_.assign(n, 0.0);
+  frames_.assign(n, TrackFrame{});
+  racing_.assign(n, true);
+  for (int i = 0; i < n; ++i) {
+    const TrackFrame global = track.locate(states_[i](0), states_[i](1));
+    progress_[i] = unwrap_near(track, global.s, track.start_s());
+    frames_[i] = follow(track, states_[i], progress_[i]);
+    progress_[i] = frames_[i].s;
+    if (progress_[i] >= finish_s) {  // already past the line: finished before the race began
+      racing_[i] = false;
+      partial_.agents[i].finished = true;
+      partial_.agents[i].finish_time = 0.0;
+    }
+  }
+  check_snapshot(racing_, nullptr);
+}
+
+bool SimSession::done() const {
+  return steps_ >= sim_.max_steps ||
+         std::find(racing_.begin(), racing_.end(), true) == racing_.end();
+}
+
+void SimSession::check_snapshot(const std::vector<bool>& active, std::vector<bool>* offtrack_now) {
+  const int n = static_cast<int>(agents_.size());
+  const double time = steps_ * options_.dt;
+  if (offtrack_now) offtrack_now->assign(n, false);
+  for (int i = 0; i < n; ++i) {
+    if (active[i] && offtrack(frames_[i], agents_[i].spec.limits.radius)) {
+      ++partial_.agents[i].offtrack_steps;
+      if (offtrack_now) (*offtrack_now)[i] = true;
+    }
+  }
+  for (int a = 0; a < n; ++a) {
+    for (int b = a + 1; b < n; ++b) {
+      if (!active[a] || !active[b]) continue;
+      const Eigen::Vector2d pa = states_[a].head<2>(), pb = states_[b].head<2>();
+      const double d = (pa - pb).norm();
+      if (d >= options_.d_min) continue;
+      partial_.collisions.push_back(CollisionEvent{steps_, time, a, b, d, 0.5 * (pa + pb)});
+      for (auto [self, other] : {std::pair{a, b}, std::pair{b, a}}) {
+        AgentReport& r = partial_.agents[self];
+        ++r.collisions;
+        if (std::find(r.collided_with.begin(), r.collided_with.end(), other) ==
+            r.collided_with.end()) {
+          r.collided_with.push_back(other);
+        }
+      }
+    }
+  }
+}
+
+Result<SimStepReport> SimSession::step() {
+  if (done()) {
+    return make_error(ErrorCode::out_of_range,
+                      "the race is over (step " + std::to_string(steps_) + "): reset() it first",
+                      "step");
+  }
   const Track& track = *track_;
   const int n = static_cast<int>(agents_.size());
   const double dt = options_.dt;
   const double finish_s = track.finish_s();
-  for (auto& planner : planners_) planner->reset();
+  const double time = steps_ * dt;
 
-  SimResult result;
-  result.agents.resize(n);
+  SimStepReport report;
+  report.index = steps_;
+  report.plans.assign(n, {});
+  report.alpha.assign(n, kNaN);
+  report.fallback_reason.assign(n, "");
+  SimStep& record = report.step;
+  record.time = time;
+  record.states = states_;
+  record.controls.assign(n, std::nullopt);
+  record.solve_ms.assign(n, kNaN);
+  record.plan_status.assign(n, "");
+  record.iterations.assign(n, -1);
+  record.ego_plans.assign(n, std::nullopt);
+
+  PlanRequest request;
+  request.stamp = time;
+  request.states.resize(n);
   for (int i = 0; i < n; ++i) {
-    result.agents[i].id = agents_[i].spec.id;
-    result.agents[i].planner = to_string(agents_[i].planner);
+    if (racing_[i]) request.states[i] = states_[i];
   }
 
-  std::vector<Eigen::VectorXd> states = initial_;
-  std::vector<double> progress(n);
-  std::vector<TrackFrame> frames(n);
-  std::vector<bool> racing(n, true);
+  std::vector<Eigen::VectorXd> next = states_;
   for (int i = 0; i < n; ++i) {
-    const TrackFrame global = track.locate(states[i](0), states[i](1));
-    progress[i] = unwrap_near(track, global.s, track.start_s());
-    frames[i] = follow(track, states[i], progress[i]);
-    progress[i] = frames[i].s;
-    if (progress[i] >= finish_s) {  // already past the line: finished before the race began
-      racing[i] = false;
-      result.agents[i].finished = true;
-      result.agents[i].finish_time = 0.0;
+    if (!racing_[i]) continue;
+    const Dynamics& model = *models_[i];
+    const AgentLimits& limits = agents_[i].spec.limits;
+    AgentReport& agent = partial_.agents[i];
+    Result<PlanResult> plan = planners_[i]->plan(request);
+    Eigen::VectorXd u;
+    bool usable = false;
+    bool fallback = false;
+    if (plan) {
+      PlanResult& p = plan.value();
+      record.solve_ms[i] = p.solve_ms;
+      record.iterations[i] = p.iterations;
+      record.plan_status[i] = to_string(p.status);
+      report.alpha[i] = p.alpha;
+      report.fallback_reason[i] = to_string(p.reason);
+      agent.solve_ms_samples.push_back(p.solve_ms);
+      fallback = p.fallback;
+      usable = usable_first_control(p, i, model.nu());
+      if (usable) u = p.plans[i]->controls.front();
+      if (i < static_cast<int>(p.plans.size())) record.ego_plans[i] = p.plans[i];
+      report.plans[i] = std::move(p.plans);
+      report.plans[i].resize(n);
     }
+    if (!usable) {
+      // An Error, or a result without a first control of the ego's own plan: brake.
+      ++agent.failed_plans;
+      fallback = true;
+      record.plan_status[i] = "error";
+      u = brake_control(model.kind(), limits, states_[i], dt);
+    }
+    if (fallback) ++agent.fallbacks;
+    if (clamp_control(model.kind(), limits, u)) ++agent.clamped_controls;
+    model.step(states_[i].data(), u.data(), dt, next[i].data());
+    record.controls[i] = u;
   }
 
-  // Collisions and off-track steps of the agents that raced into this snapshot.
-  auto check_snapshot = [&](int step, const std::vector<bool>& active) {
-    const double time = step * dt;
-    for (int i = 0; i < n; ++i) {
-      if (active[i] && offtrack(frames[i], agents_[i].spec.limits.radius)) {
-        ++result.agents[i].offtrack_steps;
-      }
+  const std::vector<bool> active = racing_;
+  for (int i = 0; i < n; ++i) {
+    if (!active[i]) continue;
+    frames_[i] = follow(track, next[i], progress_[i]);
+    const double s_new = frames_[i].s;
+    if (s_new >= finish_s && progress_[i] < finish_s) {
+      // Linear in s between the two snapshots that straddle the line.
+      const double fraction = (finish_s - progress_[i]) / (s_new - progress_[i]);
+      partial_.agents[i].finished = true;
+      partial_.agents[i].finish_time = time + fraction * dt;
+      racing_[i] = false;
+      report.finished_now.push_back(i);
     }
-    for (int a = 0; a < n; ++a) {
-      for (int b = a + 1; b < n; ++b) {
-        if (!active[a] || !active[b]) continue;
-        const Eigen::Vector2d pa = states[a].head<2>(), pb = states[b].head<2>();
-        const double d = (pa - pb).norm();
-        if (d >= options_.d_min) continue;
-        result.collisions.push_back(CollisionEvent{step, time, a, b, d, 0.5 * (pa + pb)});
-        for (auto [self, other] : {std::pair{a, b}, std::pair{b, a}}) {
-          AgentReport& r = result.agents[self];
-          ++r.collisions;
-          if (std::find(r.collided_with.begin(), r.collided_with.end(), other) ==
-              r.collided_with.end()) {
-            r.collided_with.push_back(other);
-          }
-        }
-      }
-    }
-  };
-  check_snapshot(0, racing);
+    progress_[i] = s_new;
+  }
+  states_ = std::move(next);
 
-  int step = 0;
-  auto anyone_racing = [&] {
-    return std::find(racing.begin(), racing.end(), true) != racing.end();
-  };
-  while (anyone_racing() && step < sim_.max_steps) {
-    const double time = step * dt;
-    SimStep record;
-    record.time = time;
-    record.states = states;
-    record.controls.assign(n, std::nullopt);
-    record.solve_ms.assign(n, kNaN);
-    record.plan_status.assign(n, "");
-    record.iterations.assign(n, -1);
+  // The log keeps the agents' own plans only when asked to (they are large).
+  if (sim_.record_plans) {
+    partial_.log.push_back(record);
+  } else {
+    std::vector<std::optional<Trajectory>> own = std::move(record.ego_plans);
     record.ego_plans.assign(n, std::nullopt);
-
-    PlanRequest request;
-    request.stamp = time;
-    request.states.resize(n);
-    for (int i = 0; i < n; ++i) {
-      if (racing[i]) request.states[i] = states[i];
-    }
-
-    std::vector<Eigen::VectorXd> next = states;
-    for (int i = 0; i < n; ++i) {
-      if (!racing[i]) continue;
-      const Dynamics& model = *models_[i];
-      const AgentLimits& limits = agents_[i].spec.limits;
-      AgentReport& report = result.agents[i];
-      Result<PlanResult> plan = planners_[i]->plan(request);
-      Eigen::VectorXd u;
-      bool usable = false;
-      bool fallback = false;
-      if (plan) {
-        const PlanResult& p = plan.value();
-        record.solve_ms[i] = p.solve_ms;
-        record.iterations[i] = p.iterations;
-        record.plan_status[i] = to_string(p.status);
-        report.solve_ms_samples.push_back(p.solve_ms);
-        fallback = p.fallback;
-        usable = usable_first_control(p, i, model.nu());
-        if (usable) u = p.plans[i]->controls.front();
-        if (sim_.record_plans && i < static_cast<int>(p.plans.size())) {
-          record.ego_plans[i] = p.plans[i];
-        }
-      }
-      if (!usable) {
-        // An Error, or a result without a first control of the ego's own plan: brake.
-        ++report.failed_plans;
-        fallback = true;
-        record.plan_status[i] = "error";
-        u = brake_control(model.kind(), limits, states[i], dt);
-      }
-      if (fallback) ++report.fallbacks;
-      if (clamp_control(model.kind(), limits, u)) ++report.clamped_controls;
-      model.step(states[i].data(), u.data(), dt, next[i].data());
-      record.controls[i] = u;
-    }
-
-    const std::vector<bool> active = racing;
-    for (int i = 0; i < n; ++i) {
-      if (!active[i]) continue;
-      frames[i] = follow(track, next[i], progress[i]);
-      const double s_new = frames[i].s;
-      if (s_new >= finish_s && progress[i] < finish_s) {
-        // Linear in s between the two snapshots that straddle the line.
-        const double fraction = (finish_s - progress[i]) / (s_new - progress[i]);
-        result.agents[i].finished = true;
-        result.agents[i].finish_time = time + fraction * dt;
-        racing[i] = false;
-      }
-      progress[i] = s_new;
-    }
-    states = std::move(next);
-    result.log.push_back(std::move(record));
-    ++step;
-    check_snapshot(step, active);
+    partial_.log.push_back(record);
+    record.ego_plans = std::move(own);
   }
 
+  ++steps_;
+  const std::size_t known = partial_.collisions.size();
+  check_snapshot(active, &report.offtrack);
+  report.collisions.assign(partial_.collisions.begin() + static_cast<std::ptrdiff_t>(known),
+                           partial_.collisions.end());
+  report.next_time = steps_ * dt;
+  report.next_states = states_;
+  report.next_progress.resize(n);
+  for (int i = 0; i < n; ++i) {
+    Progress& p = report.next_progress[i];
+    p.s = progress_[i];
+    p.lap =
+        track.closed() ? static_cast<int>(std::floor((p.s - track.start_s()) / track.length())) : 0;
+    p.e = frames_[i].e;
+  }
+  report.done = done();
+  return report;
+}
+
+void SimSession::finish(SimResult& result) const {
+  const int n = static_cast<int>(agents_.size());
   SimStep last;
-  last.time = step * dt;
-  last.states = states;
+  last.time = steps_ * options_.dt;
+  last.states = states_;
   last.controls.assign(n, std::nullopt);
   last.solve_ms.assign(n, kNaN);
   last.plan_status.assign(n, "");
@@ -318,13 +370,14 @@ SimResult Simulator::run() {
   last.ego_plans.assign(n, std::nullopt);
   result.log.push_back(std::move(last));
 
-  result.steps = step;
-  result.stalled = anyone_racing();
+  result.steps = steps_;
+  result.stalled =
+      steps_ >= sim_.max_steps && std::find(racing_.begin(), racing_.end(), true) != racing_.end();
   for (int i = 0; i < n; ++i) {
     AgentReport& r = result.agents[i];
     std::sort(r.collided_with.begin(), r.collided_with.end());
     r.solve_ms = summarize(r.solve_ms_samples);
-    r.final_progress = progress[i];
+    r.final_progress = progress_[i];
   }
 
   result.order.resize(n);
@@ -335,8 +388,39 @@ SimResult Simulator::run() {
     if (ra.finished) return *ra.finish_time < *rb.finish_time;
     return ra.final_progress > rb.final_progress;
   });
+  result.winner.reset();
   if (result.agents[result.order.front()].finished) result.winner = result.order.front();
+}
+
+SimResult SimSession::result() const {
+  SimResult result = partial_;
+  finish(result);
   return result;
+}
+
+SimResult SimSession::take_result() {
+  SimResult result = std::move(partial_);
+  partial_ = SimResult{};
+  finish(result);
+  return result;
+}
+
+Result<Simulator> Simulator::create(std::shared_ptr<const Track> track,
+                                    std::vector<SimAgent> agents, PlannerOptions options,
+                                    SimOptions sim, PlannerFactory factory) {
+  auto session = SimSession::create(std::move(track), std::move(agents), std::move(options),
+                                    std::move(sim), std::move(factory));
+  if (!session) return session.error();
+  return Simulator(std::move(session).value());
+}
+
+SimResult Simulator::run() {
+  session_.reset();
+  while (!session_.done()) {
+    [[maybe_unused]] const bool stepped = session_.step().ok();
+    assert(stepped);
+  }
+  return session_.take_result();
 }
 
 }  // namespace rapid::solver

@@ -10,6 +10,7 @@
 
 #include "rapid/solver/simulator.hpp"
 #include "rapid/solver/track.hpp"
+#include "support/scene.hpp"
 
 using namespace rapid::solver;
 
@@ -441,4 +442,476 @@ TEST_CASE("quadrotor: the applied control is clamped to planar v_max with vz and
   CHECK(x(2) == kGridAltitude);
   CHECK(x(5) == doctest::Approx(r.log[0].states[0](5)));
   CHECK(r.agents[0].final_progress == doctest::Approx(track->start_s() - 0.5 + 1.8).epsilon(1e-6));
+}
+
+// ---- SimSession: the race a step at a time ----
+
+namespace {
+
+SimSession make_session(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
+                        SimOptions sim, PlannerFactory factory, PlannerOptions options = {}) {
+  auto created = SimSession::create(std::move(track), std::move(agents), options, std::move(sim),
+                                    std::move(factory));
+  REQUIRE_MESSAGE(created.ok(), (created.ok() ? "" : created.error().message));
+  return std::move(created).value();
+}
+
+bool same_optional(const std::optional<Eigen::VectorXd>& a,
+                   const std::optional<Eigen::VectorXd>& b) {
+  return a.has_value() == b.has_value() && (!a || bitwise_equal(*a, *b));
+}
+
+bool same_trajectory(const std::optional<Trajectory>& a, const std::optional<Trajectory>& b) {
+  if (a.has_value() != b.has_value()) return false;
+  if (!a) return true;
+  if (a->states.size() != b->states.size() || a->controls.size() != b->controls.size()) {
+    return false;
+  }
+  for (std::size_t t = 0; t < a->states.size(); ++t) {
+    if (!bitwise_equal(a->states[t], b->states[t])) return false;
+  }
+  for (std::size_t t = 0; t < a->controls.size(); ++t) {
+    if (!bitwise_equal(a->controls[t], b->controls[t])) return false;
+  }
+  return true;
+}
+
+bool same_double(double a, double b) {
+  return std::memcmp(&a, &b, sizeof a) == 0;  // NaN == NaN, bit for bit
+}
+
+void check_same_step(const SimStep& a, const SimStep& b, bool compare_plans = true) {
+  CHECK(same_double(a.time, b.time));
+  REQUIRE(a.states.size() == b.states.size());
+  for (std::size_t i = 0; i < a.states.size(); ++i) {
+    CAPTURE(i);
+    CHECK(bitwise_equal(a.states[i], b.states[i]));
+    CHECK(same_optional(a.controls[i], b.controls[i]));
+    CHECK(a.plan_status[i] == b.plan_status[i]);
+    CHECK(a.iterations[i] == b.iterations[i]);
+    CHECK(std::isnan(a.solve_ms[i]) == std::isnan(b.solve_ms[i]));
+    if (compare_plans) CHECK(same_trajectory(a.ego_plans[i], b.ego_plans[i]));
+  }
+}
+
+// Everything but the solve times (wall clock) bit for bit.
+void check_same_result(const SimResult& a, const SimResult& b) {
+  CHECK(a.winner == b.winner);
+  CHECK(a.order == b.order);
+  CHECK(a.steps == b.steps);
+  CHECK(a.stalled == b.stalled);
+  REQUIRE(a.collisions.size() == b.collisions.size());
+  for (std::size_t k = 0; k < a.collisions.size(); ++k) {
+    const CollisionEvent &x = a.collisions[k], &y = b.collisions[k];
+    CHECK(x.step == y.step);
+    CHECK(same_double(x.time, y.time));
+    CHECK(x.a == y.a);
+    CHECK(x.b == y.b);
+    CHECK(same_double(x.distance, y.distance));
+    CHECK(bitwise_equal(x.where, y.where));
+  }
+  REQUIRE(a.agents.size() == b.agents.size());
+  for (std::size_t i = 0; i < a.agents.size(); ++i) {
+    CAPTURE(i);
+    const AgentReport &x = a.agents[i], &y = b.agents[i];
+    CHECK(x.id == y.id);
+    CHECK(x.planner == y.planner);
+    CHECK(x.finished == y.finished);
+    CHECK(x.finish_time.has_value() == y.finish_time.has_value());
+    if (x.finish_time && y.finish_time) CHECK(same_double(*x.finish_time, *y.finish_time));
+    CHECK(x.collisions == y.collisions);
+    CHECK(x.collided_with == y.collided_with);
+    CHECK(x.offtrack_steps == y.offtrack_steps);
+    CHECK(x.fallbacks == y.fallbacks);
+    CHECK(x.failed_plans == y.failed_plans);
+    CHECK(x.clamped_controls == y.clamped_controls);
+    CHECK(x.solve_ms.count == y.solve_ms.count);
+    CHECK(same_double(x.final_progress, y.final_progress));
+  }
+  REQUIRE(a.log.size() == b.log.size());
+  for (std::size_t k = 0; k < a.log.size(); ++k) {
+    CAPTURE(k);
+    check_same_step(a.log[k], b.log[k]);
+  }
+}
+
+// Steps a session to the end, keeping every report.
+std::vector<SimStepReport> step_to_end(SimSession& session) {
+  std::vector<SimStepReport> reports;
+  while (!session.done()) {
+    auto report = session.step();
+    REQUIRE(report.ok());
+    reports.push_back(std::move(report).value());
+  }
+  return reports;
+}
+
+// The circle race of the determinism test: three agents steering toward the centreline.
+ControlLaw steer_on(std::shared_ptr<const Track> track) {
+  return [track](const PlanRequest& q, int ego) {
+    const Eigen::VectorXd& x = *q.states[ego];
+    const TrackFrame f = track->locate(x(0), x(1));
+    const double dtheta = std::remainder(track->heading(f.s) - x(3), 2 * std::numbers::pi);
+    return dubins_control(2.0 - 0.5 * ego - 0.3 * x(2), 2.0 * dtheta - 1.5 * f.e);
+  };
+}
+
+// A straight race with something in every channel: agents 0 and 1 cross head-on (collisions at
+// steps 4..6), agent 1 then leaves the track on the left (e = -0.5 + 0.1 k > 0.85 from k = 14),
+// agent 2 finishes in step 14 -> 15 (2.9 m at 2 m/s), agents 3 and 4 stand overlapping from step 0
+// on.
+struct BusyRace {
+  std::shared_ptr<const Track> track = straight_track(40, 1, 3);
+  SimOptions sim;
+  BusyRace() {
+    sim.max_steps = 20;
+    sim.initial_states = std::vector<Eigen::VectorXd>{
+        dubins_state(10, 0.5, 1, -std::numbers::pi / 2),
+        dubins_state(10, -0.5, 1, std::numbers::pi / 2), dubins_state(37.1, 0, 2, 0),
+        dubins_state(30, 0, 0, 0), dubins_state(30, 0.2, 0, 0)};
+  }
+};
+
+// Returns every present agent's plan (a joint planner), alpha = ego + 0.5, and on odd steps an
+// iteration-limit fallback; agent 2's plan has no first control (the simulator must brake).
+class JointFakePlanner final : public Planner {
+ public:
+  JointFakePlanner(int ego, int n) : ego_(ego), n_(n) {}
+  PlannerKind kind() const override { return PlannerKind::rapid; }
+  int ego() const override { return ego_; }
+  Result<PlanResult> plan(const PlanRequest& request) override {
+    PlanResult result;
+    result.ego = ego_;
+    result.alpha = ego_ + 0.5;
+    if (calls_++ % 2 == 1) {
+      result.fallback = true;
+      result.status = PlanStatus::fallback_iterate;
+      result.reason = FallbackReason::iteration_limit;
+    }
+    result.plans.resize(n_);
+    for (int j = 0; j < n_; ++j) {
+      if (!request.states[j]) continue;
+      Trajectory t;
+      t.states.push_back(*request.states[j]);
+      if (ego_ != 2) t.controls.push_back(dubins_control(0.1 * j, 0));
+      result.plans[j] = t;
+    }
+    return result;
+  }
+  void reset() override { calls_ = 0; }
+
+ private:
+  int ego_, n_, calls_ = 0;
+};
+
+}  // namespace
+
+TEST_CASE("session: stepping to the end gives run()'s result, bit for bit") {
+  SUBCASE("circle race with jitter") {
+    auto track = circle_track(8, 1.5);
+    SimOptions sim;
+    sim.max_steps = 150;
+    sim.seed = 11;
+    sim.grid.jitter = 0.2;
+    Simulator whole = make_sim(track, dubins_agents(3), sim, fake_factory(steer_on(track)));
+    SimSession live = make_session(track, dubins_agents(3), sim, fake_factory(steer_on(track)));
+    const std::vector<SimStepReport> reports = step_to_end(live);
+    const SimResult expected = whole.run();
+    check_same_result(live.result(), expected);
+    CHECK(static_cast<int>(reports.size()) == expected.steps);
+    CHECK(live.steps() == expected.steps);
+    CHECK(live.time() == doctest::Approx(expected.steps * 0.1));
+    for (int i = 0; i < 3; ++i)
+      CHECK(bitwise_equal(live.states()[i], expected.log.back().states[i]));
+    // Each report is the log's step k, then snapshot k + 1.
+    for (std::size_t k = 0; k < reports.size(); ++k) {
+      CAPTURE(k);
+      CHECK(reports[k].index == static_cast<int>(k));
+      check_same_step(reports[k].step, expected.log[k], /*compare_plans=*/false);
+      CHECK(same_double(reports[k].next_time, expected.log[k + 1].time));
+      for (int i = 0; i < 3; ++i) {
+        CHECK(bitwise_equal(reports[k].next_states[i], expected.log[k + 1].states[i]));
+      }
+      CHECK(reports[k].done == (k + 1 == reports.size()));
+    }
+    // Progress of the last snapshot is the final progress; laps count from the start line.
+    for (int i = 0; i < 3; ++i) {
+      const Progress& p = reports.back().next_progress[i];
+      CHECK(same_double(p.s, expected.agents[i].final_progress));
+      CHECK(p.lap == static_cast<int>(std::floor((p.s - track->start_s()) / track->length())));
+    }
+    // Planned with the grid just behind the start line: lap -1 until the line is crossed.
+    CHECK(reports.front().next_progress.back().lap == -1);
+  }
+
+  SUBCASE("the busy straight race (collisions, off-track, a finish, a stall)") {
+    BusyRace race;
+    Simulator whole =
+        make_sim(race.track, dubins_agents(5), race.sim, fake_factory(constant(0, 0)));
+    SimSession live =
+        make_session(race.track, dubins_agents(5), race.sim, fake_factory(constant(0, 0)));
+    step_to_end(live);
+    const SimResult expected = whole.run();
+    CHECK(expected.stalled);
+    check_same_result(live.result(), expected);
+  }
+
+  SUBCASE("recorded plans, failing and joint planners") {
+    auto track = straight_track(30, 1.5, 1.5);
+    SimOptions sim;
+    sim.max_steps = 40;
+    sim.record_plans = true;
+    PlannerFactory factory = [](PlannerKind, const RaceSetup& setup,
+                                int ego) -> Result<std::unique_ptr<Planner>> {
+      if (ego == 0) return std::unique_ptr<Planner>(new FailingPlanner(ego));
+      return std::unique_ptr<Planner>(
+          new JointFakePlanner(ego, static_cast<int>(setup.agents.size())));
+    };
+    Simulator whole = make_sim(track, dubins_agents(3), sim, factory);
+    SimSession live = make_session(track, dubins_agents(3), sim, factory);
+    step_to_end(live);
+    const SimResult expected = whole.run();
+    check_same_result(live.result(), expected);
+    CHECK(expected.log[0].ego_plans[1].has_value());
+  }
+}
+
+TEST_CASE("session: reset() goes back to the start and reproduces the same steps") {
+  auto track = circle_track(8, 1.5);
+  SimOptions sim;
+  sim.max_steps = 150;
+  sim.grid.jitter = 0.2;
+  std::vector<std::shared_ptr<std::vector<PlanRequest>>> requests;
+  SimSession live =
+      make_session(track, dubins_agents(3), sim, fake_factory(steer_on(track), &requests));
+  CHECK(live.steps() == 0);
+  CHECK(live.time() == 0.0);
+  for (int i = 0; i < 3; ++i) CHECK(bitwise_equal(live.states()[i], live.initial_states()[i]));
+
+  std::vector<SimStepReport> first;
+  for (int k = 0; k < 12; ++k) {
+    auto report = live.step();
+    REQUIRE(report.ok());
+    first.push_back(std::move(report).value());
+  }
+  CHECK(live.steps() == 12);
+  CHECK_FALSE(bitwise_equal(live.states()[0], live.initial_states()[0]));
+  CHECK(requests[0]->size() == 12);
+
+  live.reset();
+  CHECK(requests[0]->empty());  // the planners were reset too
+  CHECK(live.steps() == 0);
+  CHECK(live.time() == 0.0);
+  CHECK_FALSE(live.done());
+  for (int i = 0; i < 3; ++i) CHECK(bitwise_equal(live.states()[i], live.initial_states()[i]));
+  const SimResult fresh = live.result();
+  CHECK(fresh.steps == 0);
+  CHECK(fresh.log.size() == 1);
+  CHECK(fresh.agents[0].solve_ms.count == 0);
+
+  for (int k = 0; k < 12; ++k) {
+    CAPTURE(k);
+    auto again = live.step();
+    REQUIRE(again.ok());
+    CHECK(again->index == k);
+    check_same_step(again->step, first[k].step);
+    for (int i = 0; i < 3; ++i)
+      CHECK(bitwise_equal(again->next_states[i], first[k].next_states[i]));
+  }
+
+  // Reset in the middle of a race that ended: the race can be run again to the same end.
+  step_to_end(live);
+  const SimResult ended = live.result();
+  live.reset();
+  step_to_end(live);
+  check_same_result(live.result(), ended);
+}
+
+TEST_CASE("session: result() mid-race is the race so far; step() after the end is an Error") {
+  BusyRace race;
+  Simulator whole = make_sim(race.track, dubins_agents(5), race.sim, fake_factory(constant(0, 0)));
+  const SimResult full = whole.run();
+  SimSession live =
+      make_session(race.track, dubins_agents(5), race.sim, fake_factory(constant(0, 0)));
+
+  // Before the first step: the initial snapshot's events are there already.
+  const SimResult start = live.result();
+  CHECK(start.steps == 0);
+  CHECK(start.log.size() == 1);
+  REQUIRE(start.collisions.size() == 1);
+  CHECK(start.collisions[0].step == 0);
+  CHECK(start.collisions[0].a == 3);
+  CHECK(start.collisions[0].b == 4);
+  CHECK_FALSE(start.stalled);
+  CHECK_FALSE(start.winner.has_value());
+
+  for (int k = 1; k <= race.sim.max_steps; ++k) {
+    CAPTURE(k);
+    REQUIRE(live.step().ok());
+    const SimResult r = live.result();
+    CHECK(r.steps == k);
+    CHECK(r.stalled == (k == race.sim.max_steps));
+    REQUIRE(r.log.size() == static_cast<std::size_t>(k + 1));
+    for (int j = 0; j < k; ++j) check_same_step(r.log[j], full.log[j]);
+    for (int i = 0; i < 5; ++i) CHECK(bitwise_equal(r.log.back().states[i], live.states()[i]));
+    for (const auto& c : r.log.back().controls) CHECK_FALSE(c.has_value());
+    // Exactly the events of the snapshots so far.
+    std::size_t so_far = 0;
+    for (const CollisionEvent& c : full.collisions) so_far += c.step <= k ? 1 : 0;
+    CHECK(r.collisions.size() == so_far);
+    // Agent 2 crosses the line in step 14 -> 15 (2.9 m at 2 m/s from 37.1 m): the winner from then
+    // on.
+    CHECK(r.agents[2].finished == (k >= 15));
+    CHECK(r.winner.has_value() == (k >= 15));
+    CHECK(r.order.front() == (k >= 15 ? 2 : r.order.front()));
+    CHECK(r.agents[1].offtrack_steps == std::max(0, k - 13));
+  }
+  CHECK(live.done());
+  check_same_result(live.result(), full);
+
+  auto late = live.step();
+  REQUIRE_FALSE(late.ok());
+  CHECK(late.error().code == ErrorCode::out_of_range);
+  CHECK(late.error().field == "step");
+  check_same_result(live.result(), full);  // the failed call changed nothing
+}
+
+TEST_CASE("session: the reports' collisions, off-track and finishes add up to the result") {
+  BusyRace race;
+  SimSession live =
+      make_session(race.track, dubins_agents(5), race.sim, fake_factory(constant(0, 0)));
+  const SimResult start = live.result();
+  const std::vector<SimStepReport> reports = step_to_end(live);
+  const SimResult end = live.result();
+  REQUIRE(static_cast<int>(reports.size()) == end.steps);
+
+  std::vector<CollisionEvent> events = start.collisions;
+  std::vector<int> offtrack(5, 0), finished(5, 0);
+  for (int i = 0; i < 5; ++i) offtrack[i] = start.agents[i].offtrack_steps;
+  for (const SimStepReport& r : reports) {
+    CAPTURE(r.index);
+    for (const CollisionEvent& c : r.collisions) CHECK(c.step == r.index + 1);
+    events.insert(events.end(), r.collisions.begin(), r.collisions.end());
+    REQUIRE(r.offtrack.size() == 5);
+    for (int i = 0; i < 5; ++i) offtrack[i] += r.offtrack[i] ? 1 : 0;
+    for (int i : r.finished_now) {
+      ++finished[i];
+      // The interpolated crossing lies within this step.
+      REQUIRE(end.agents[i].finish_time.has_value());
+      CHECK(*end.agents[i].finish_time > r.step.time);
+      CHECK(*end.agents[i].finish_time <= r.next_time);
+    }
+  }
+  REQUIRE(events.size() == end.collisions.size());
+  for (std::size_t k = 0; k < events.size(); ++k) {
+    CHECK(events[k].step == end.collisions[k].step);
+    CHECK(events[k].a == end.collisions[k].a);
+    CHECK(events[k].b == end.collisions[k].b);
+  }
+  // 3 head-on events (steps 4..6) and 21 overlapping ones (steps 0..20).
+  CHECK(end.collisions.size() == 24);
+  for (int i = 0; i < 5; ++i) {
+    CAPTURE(i);
+    CHECK(offtrack[i] == end.agents[i].offtrack_steps);
+    CHECK(finished[i] == (end.agents[i].finished ? 1 : 0));
+  }
+  CHECK(end.agents[1].offtrack_steps == 7);
+  CHECK(finished == std::vector<int>{0, 0, 1, 0, 0});
+  // The finished agent is held and no longer counted or planned.
+  const SimStepReport& after = reports.back();
+  CHECK(after.step.plan_status[2].empty());
+  CHECK(after.plans[2].empty());
+  CHECK(std::isnan(after.alpha[2]));
+  CHECK(after.fallback_reason[2].empty());
+  CHECK_FALSE(after.offtrack[2]);
+  CHECK(after.done);
+}
+
+TEST_CASE("session: the report carries every planned agent's trajectory, alpha and fallbacks") {
+  auto track = straight_track(40, 1.5, 1.5);
+  SimOptions sim;
+  sim.max_steps = 4;  // record_plans off: the log keeps no plans, the reports do
+  PlannerFactory factory = [](PlannerKind, const RaceSetup& setup,
+                              int ego) -> Result<std::unique_ptr<Planner>> {
+    if (ego == 0) return std::unique_ptr<Planner>(new FailingPlanner(ego));
+    if (ego == 1) return std::unique_ptr<Planner>(new FakePlanner(ego, 4, constant(0, 0), nullptr));
+    return std::unique_ptr<Planner>(
+        new JointFakePlanner(ego, static_cast<int>(setup.agents.size())));
+  };
+  SimSession live = make_session(track, dubins_agents(4), sim, factory);
+  for (int k = 0; k < 4; ++k) {
+    CAPTURE(k);
+    auto r = live.step();
+    REQUIRE(r.ok());
+    REQUIRE(r->plans.size() == 4);
+    // Agent 0's plan() failed: no result at all, the simulator braked.
+    CHECK(r->plans[0].empty());
+    CHECK(std::isnan(r->alpha[0]));
+    CHECK(r->fallback_reason[0].empty());
+    CHECK(r->step.plan_status[0] == "error");
+    CHECK_FALSE(r->step.ego_plans[0].has_value());
+    // Agent 1 plans only itself (reactive-like).
+    REQUIRE(r->plans[1].size() == 4);
+    for (int j = 0; j < 4; ++j) CHECK(r->plans[1][j].has_value() == (j == 1));
+    CHECK(r->alpha[1] == 0.0);
+    CHECK(r->fallback_reason[1] == "none");
+    // Agents 2 and 3 plan everyone (joint); agent 2's own plan has no first control, so it
+    // braked, but its result is still reported.
+    for (int i : {2, 3}) {
+      CAPTURE(i);
+      REQUIRE(r->plans[i].size() == 4);
+      for (int j = 0; j < 4; ++j) {
+        REQUIRE(r->plans[i][j].has_value());
+        CHECK(bitwise_equal(r->plans[i][j]->states[0], r->step.states[j]));
+      }
+      CHECK(r->alpha[i] == i + 0.5);
+      CHECK(r->fallback_reason[i] == (k % 2 == 1 ? "iteration_limit" : "none"));
+      REQUIRE(r->step.ego_plans[i].has_value());
+      CHECK(same_trajectory(r->step.ego_plans[i], r->plans[i][i]));
+    }
+    CHECK(r->step.plan_status[2] == "error");
+    CHECK(r->step.plan_status[3] == (k % 2 == 1 ? "fallback_iterate" : "solved"));
+    CHECK(r->step.controls[3].has_value());
+    CHECK((*r->step.controls[3])(0) == doctest::Approx(0.3));
+  }
+  const SimResult result = live.result();
+  for (const SimStep& s : result.log) {
+    for (const auto& p : s.ego_plans) CHECK_FALSE(p.has_value());
+  }
+  CHECK(result.agents[2].failed_plans == 4);
+  CHECK(result.agents[3].fallbacks == 2);
+}
+
+TEST_CASE("session with real planners: RAPID reports the joint plan, reactive its own; = run()") {
+  auto track = rapid::test::track_named("oval");
+  std::vector<SimAgent> agents(2);
+  agents[0].spec.id = "rapid";
+  agents[0].planner = PlannerKind::rapid;
+  agents[1].spec.id = "reactive";
+  agents[1].planner = PlannerKind::reactive;
+  SimOptions sim;
+  sim.max_steps = 4;
+  const double s0 = track->start_s() + 3.0;
+  sim.initial_states = std::vector<Eigen::VectorXd>{rapid::test::car(*track, s0, 0.3, 1.5),
+                                                    rapid::test::car(*track, s0 - 1.0, -0.3, 1.5)};
+  auto created = SimSession::create(track, agents, PlannerOptions{}, sim);
+  REQUIRE(created.ok());
+  SimSession live = std::move(created).value();
+  const std::vector<SimStepReport> reports = step_to_end(live);
+  REQUIRE(reports.size() == 4);
+  for (const SimStepReport& r : reports) {
+    CAPTURE(r.index);
+    REQUIRE(r.plans[0].size() == 2);
+    CHECK(r.plans[0][0].has_value());
+    CHECK(r.plans[0][1].has_value());  // the equilibrium includes the opponent
+    REQUIRE(r.plans[1].size() == 2);
+    CHECK_FALSE(r.plans[1][0].has_value());
+    CHECK(r.plans[1][1].has_value());
+    CHECK(std::isfinite(r.alpha[0]));
+    CHECK(r.alpha[1] == 0.0);
+    CHECK_FALSE(r.fallback_reason[0].empty());
+  }
+  auto whole = Simulator::create(track, agents, PlannerOptions{}, sim);
+  REQUIRE(whole.ok());
+  check_same_result(live.result(), whole->run());
 }

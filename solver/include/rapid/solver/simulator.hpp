@@ -2,7 +2,8 @@
 // Closed-loop race simulator. Every step each agent's own planner sees the true current states of
 // all agents (and nothing else: no peeking at another agent's plan); the first control of its plan
 // is applied to the true dynamics; time advances dt. An agent that crosses the finish line is
-// held at its crossing state and leaves the other agents' problems.
+// held at its crossing state and leaves the other agents' problems. SimSession runs a race one
+// step at a time (a live race: pause, single step, reset, stop); Simulator::run() loops over one.
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
@@ -117,21 +118,69 @@ struct SimAgent {
 using PlannerFactory =
     std::function<Result<std::unique_ptr<Planner>>(PlannerKind, const RaceSetup&, int ego)>;
 
-class Simulator {
+// What one step of a live race did, for watchers: the snapshot the agents planned from, what each
+// applied and planned, and what the simulator saw in the snapshot that came out of it. A step goes
+// from log[k] to log[k + 1] (k = index); the events of the initial snapshot (step 0: collisions,
+// off-track, agents already past the finish line) are in SimSession::result() from the start.
+struct SimStepReport {
+  int index = 0;  // k
+  // log[k] as SimResult::log has it, except that each agent's own plan (ego_plans) is always
+  // filled here (SimOptions::record_plans only decides what the log keeps).
+  SimStep step;
+  // plans[i]: agent i's PlanResult::plans, race-indexed: plans[i][j] is what i's planner planned
+  // for agent j (RAPID: the joint equilibrium, every present agent; SE-IBR: its last best
+  // responses; reactive MPC: only j == i), nullopt where it planned none. n entries if plan()
+  // returned a result (even one the simulator could not use and braked instead), empty if agent i
+  // did not plan (finished) or plan() returned an Error.
+  std::vector<std::vector<std::optional<Trajectory>>> plans;
+  std::vector<double> alpha;  // per agent, PlanResult::alpha (NaN: no result)
+  // Per agent, to_string(PlanResult::reason) ("none", "iteration_limit", ...; "": no result).
+  std::vector<std::string> fallback_reason;
+
+  // The snapshot log[k + 1].
+  double next_time = 0;  // (k + 1) * dt [s]
+  // The true states (a finished agent is held where it crossed).
+  std::vector<Eigen::VectorXd> next_states;
+  // Unwrapped s [m], lap floor((s - start_s) / length) on closed tracks (-1 behind the start line
+  // before the first crossing; 0 on open tracks), lateral offset e [m]: as PlanResult::progress.
+  std::vector<Progress> next_progress;
+  // Per agent: counted in AgentReport::offtrack_steps for this snapshot (racing into it and its
+  // centre beyond a half-width minus its radius); false for agents that had already finished.
+  std::vector<bool> offtrack;
+  std::vector<CollisionEvent> collisions;  // the events of this snapshot (step k + 1)
+  std::vector<int> finished_now;           // agents that crossed the finish line in this step
+  bool done = false;  // the race is over: nobody racing any more, or max_steps reached
+};
+
+// One live race, a step at a time: the daemon's pause / single step / reset / stop, and the one
+// implementation of the step logic (Simulator::run() is a loop over a session). Owns one planner
+// per agent (warm starts carry over between steps). Not thread-safe; movable, not copyable.
+class SimSession {
  public:
-  // Planners are made from `setup` with make_planner for each agent (each its own ego).
-  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
-                                  PlannerOptions options, SimOptions sim) {
-    return create(std::move(track), std::move(agents), std::move(options), std::move(sim),
-                  make_planner);
-  }
-  // Same with another planner factory. Validates the options, the agents and the initial states;
-  // the first Error found is returned (field names as in validate(): "agents[1].v_max", ...).
-  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
-                                  PlannerOptions options, SimOptions sim, PlannerFactory factory);
-  // Runs one race from the initial states. The planners are reset first, so run() can be called
-  // again and gives the same result (up to solve times).
-  SimResult run();
+  // Validates the options, the agents and the initial states; the first Error found is returned
+  // (field names as in validate(): "agents[1].v_max", "initial_states", ...). Planners are made
+  // with `factory` (tests inject fakes), each agent its own ego.
+  static Result<SimSession> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
+                                   PlannerOptions options, SimOptions sim,
+                                   PlannerFactory factory = make_planner);
+
+  // Nobody is racing any more, or steps() == max_steps (the race stalled).
+  bool done() const;
+  int steps() const { return steps_; }                  // steps taken since the start (or reset)
+  double time() const { return steps_ * options_.dt; }  // [s] of the current snapshot
+  const std::vector<Eigen::VectorXd>& states() const { return states_; }  // current true states
+
+  // Every racing agent plans from the current snapshot, its first control is applied, time
+  // advances dt. An Error (out_of_range, field "step") only if called when done().
+  Result<SimStepReport> step();
+  // Back to the initial states and step 0; planners reset (the next solves are cold). The same
+  // inputs then give the same steps again (up to solve times).
+  void reset();
+  // The summary so far, with Simulator::run()'s fields and semantics: valid mid-race (a stopped
+  // race: steps() steps, log of steps() + 1 entries ending at the current states, stalled only once
+  // max_steps is reached, winner and order from who has finished and progress so far). Copies the
+  // log.
+  SimResult result() const;
 
   const Track& track() const { return *track_; }
   const std::vector<SimAgent>& agents() const { return agents_; }
@@ -140,7 +189,14 @@ class Simulator {
   const std::vector<Eigen::VectorXd>& initial_states() const { return initial_; }
 
  private:
-  Simulator() = default;
+  friend class Simulator;
+  SimSession() = default;
+  // Collisions and off-track counts of the agents in `active` (those that raced into the current
+  // snapshot), added to partial_; offtrack[i] says which agents were counted.
+  void check_snapshot(const std::vector<bool>& active, std::vector<bool>* offtrack);
+  void finish(SimResult& result) const;  // partial_'s counters -> the summary
+  SimResult take_result();  // result() with the log moved out: reset() before stepping again
+
   std::shared_ptr<const Track> track_;
   std::vector<SimAgent> agents_;
   PlannerOptions options_;
@@ -148,6 +204,41 @@ class Simulator {
   std::vector<std::shared_ptr<const Dynamics>> models_;
   std::vector<std::unique_ptr<Planner>> planners_;
   std::vector<Eigen::VectorXd> initial_;
+
+  // The race so far.
+  int steps_ = 0;
+  std::vector<Eigen::VectorXd> states_;
+  std::vector<double> progress_;  // unwrapped s
+  std::vector<TrackFrame> frames_;
+  std::vector<bool> racing_;
+  SimResult partial_;  // counters, events and log entries of the steps taken (no summary yet)
+};
+
+// A whole race at once: a loop over a SimSession.
+class Simulator {
+ public:
+  // Planners are made from `setup` with make_planner for each agent (each its own ego).
+  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
+                                  PlannerOptions options, SimOptions sim) {
+    return create(std::move(track), std::move(agents), std::move(options), std::move(sim),
+                  make_planner);
+  }
+  // Same with another planner factory; errors as SimSession::create.
+  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
+                                  PlannerOptions options, SimOptions sim, PlannerFactory factory);
+  // Runs one race from the initial states. The planners are reset first, so run() can be called
+  // again and gives the same result (up to solve times).
+  SimResult run();
+
+  const Track& track() const { return session_.track(); }
+  const std::vector<SimAgent>& agents() const { return session_.agents(); }
+  const PlannerOptions& options() const { return session_.options(); }
+  const SimOptions& sim_options() const { return session_.sim_options(); }
+  const std::vector<Eigen::VectorXd>& initial_states() const { return session_.initial_states(); }
+
+ private:
+  explicit Simulator(SimSession session) : session_(std::move(session)) {}
+  SimSession session_;
 };
 
 // The grid's initial states for the given agents (deterministic for grid.jitter and seed).
