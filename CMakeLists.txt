@@ -28,6 +28,7 @@ find_package(Threads REQUIRED)
 add_subdirectory(solver)
 add_subdirectory(solver/io)
 add_subdirectory(server/store)
+add_subdirectory(server)
 add_subdirectory(apps/rapid)
 
 if(RAPID_BUILD_TESTS)

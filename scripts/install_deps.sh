@@ -6,7 +6,8 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake pkg-config git
   coinor-libipopt-dev libeigen3-dev nlohmann-json3-dev libcli11-dev doctest-dev
-  libspdlog-dev libcpp-httplib-dev libsqlite3-dev
+  libspdlog-dev libcpp-httplib-dev libsqlite3-dev libboost-dev
+  python3 python3-websocket curl
 )
 
 missing=()

@@ -25,6 +25,7 @@ void add_tracks_command(CLI::App& app, int* code);
 void add_sim_command(CLI::App& app, int* code);
 void add_bench_command(CLI::App& app, int* code);
 void add_tournament_command(CLI::App& app, int* code);
+void add_serve_command(CLI::App& app, int* code);
 
 // Prints "rapid <command>: error: <message>" on stderr; returns kExitUsage.
 int usage_error(const std::string& command, const std::string& message);

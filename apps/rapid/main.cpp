@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   rapid::cli::add_sim_command(app, &code);
   rapid::cli::add_bench_command(app, &code);
   rapid::cli::add_tournament_command(app, &code);
+  rapid::cli::add_serve_command(app, &code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

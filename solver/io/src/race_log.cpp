@@ -80,10 +80,10 @@ json step_json(int index, const solver::SimStep& step) {
   return out;
 }
 
-}  // namespace
-
-std::string race_json(const Simulator& sim, const SimResult& result,
-                      const RaceJsonOptions& options) {
+// Simulator and SimSession describe their race with the same accessors.
+template <typename Race>
+std::string race_json_of(const Race& sim, const SimResult& result,
+                         const RaceJsonOptions& options) {
   const int n = static_cast<int>(result.agents.size());
   json agents = json::array(), finished = json::array(), finish_time = json::array(),
        offtrack = json::array(), fallbacks = json::array(), solve_ms = json::array(),
@@ -154,6 +154,18 @@ std::string race_json(const Simulator& sim, const SimResult& result,
     out["log"] = std::move(log);
   }
   return out.dump(options.indent) + "\n";
+}
+
+}  // namespace
+
+std::string race_json(const Simulator& sim, const SimResult& result,
+                      const RaceJsonOptions& options) {
+  return race_json_of(sim, result, options);
+}
+
+std::string race_json(const solver::SimSession& session, const SimResult& result,
+                      const RaceJsonOptions& options) {
+  return race_json_of(session, result, options);
 }
 
 std::string race_svg(const Simulator& sim, const SimResult& result) {

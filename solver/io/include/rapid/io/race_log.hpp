@@ -23,6 +23,9 @@ struct RaceJsonOptions {
 // seed and initial states) as JSON text.
 std::string race_json(const solver::Simulator& sim, const solver::SimResult& result,
                       const RaceJsonOptions& options = {});
+// The same for a live (or stopped) race: `result` is session.result().
+std::string race_json(const solver::SimSession& session, const solver::SimResult& result,
+                      const RaceJsonOptions& options = {});
 
 // The race as an SVG document: the track with its start and finish lines, each agent's path in its
 // colour, a marker every second (every round(1 / dt) steps) and a cross at each collision.

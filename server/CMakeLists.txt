@@ -1,0 +1,31 @@
+# The planning daemon: HTTP/JSON + WebSocket adapter around the solver (docs/api.md).
+find_package(Boost 1.74 REQUIRED)
+find_package(spdlog REQUIRED)
+
+
+add_library(rapid_server STATIC
+  src/config.cpp
+  src/frame.cpp
+  src/http_server.cpp
+  src/json_in.cpp
+  src/metrics.cpp
+  src/openapi.cpp
+  src/race_json.cpp
+  src/registry.cpp
+  src/routes.cpp
+  src/serve.cpp
+  src/sim_json.cpp
+  src/worker.cpp
+  src/worker_pool.cpp
+)
+add_library(rapid::server ALIAS rapid_server)
+target_include_directories(rapid_server PUBLIC include PRIVATE src)
+target_link_libraries(rapid_server
+  PUBLIC rapid::solver
+  PRIVATE rapid::io rapid::store nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
+          Threads::Threads)
+target_compile_definitions(rapid_server PRIVATE
+  RAPID_VERSION="${PROJECT_VERSION}"
+  RAPID_WEB_ROOT="${PROJECT_SOURCE_DIR}/web_static"
+  BOOST_BEAST_USE_STD_STRING_VIEW)
+target_compile_options(rapid_server PRIVATE -Wall -Wextra -Wno-unused-parameter)

@@ -1,0 +1,51 @@
+#pragma once
+// The server's bad-input channel: an HTTP status, a stable code (docs/api.md's table), a message
+// and the JSON path of the offending field. Mapped to {"error": {...}} in exactly one place
+// (error_body).
+#include <string>
+
+#include "rapid/solver/error.hpp"
+
+namespace rapid::server {
+
+struct ApiError {
+  int status = 400;
+  std::string code;
+  std::string message;
+  std::string field;
+};
+
+inline ApiError api_error(int status, std::string code, std::string message,
+                          std::string field = {}) {
+  return ApiError{status, std::move(code), std::move(message), std::move(field)};
+}
+
+// The solver's bad-input errors: invalid_argument is the caller's malformed input (400), the
+// rest is well-formed but impossible (422), tracks that cannot be built are 400 invalid_track.
+ApiError from_solver(const solver::Error& error);
+
+// {"error": {"code", "message", "field"}} as compact JSON text.
+std::string error_body(const ApiError& error);
+
+// A value or an ApiError (T must be default-constructible).
+template <typename T>
+class Expected {
+ public:
+  Expected(T value) : value_(std::move(value)), ok_(true) {}  // NOLINT
+  Expected(ApiError error) : error_(std::move(error)) {}      // NOLINT
+  bool ok() const { return ok_; }
+  explicit operator bool() const { return ok_; }
+  T& value() { return value_; }
+  const T& value() const { return value_; }
+  T* operator->() { return &value_; }
+  const T* operator->() const { return &value_; }
+  T& operator*() { return value_; }
+  const ApiError& error() const { return error_; }
+
+ private:
+  T value_{};
+  ApiError error_;
+  bool ok_ = false;
+};
+
+}  // namespace rapid::server

@@ -1,0 +1,47 @@
+#pragma once
+// The daemon's configuration: where it listens, where it keeps its state, its limits. Read from
+// a JSON file (--config), then overridden by the command line. Defaults documented in docs/api.md
+// and reported by /api/v1/info.
+#include <cstddef>
+#include <string>
+
+#include "api_error.hpp"
+#include "json_in.hpp"
+
+namespace rapid::server {
+
+struct Limits {
+  int max_agents = 10;
+  int max_horizon = 50;
+  double min_dt = 0.01;  // [s]
+  double max_dt = 1.0;   // [s]
+  int max_races = 1000;
+  std::size_t max_body_bytes = 1u << 20;
+  int max_track_points = 20000;
+  double state_margin_m = 5.0;  // how far outside the track's bounding box a state may be [m]
+  double max_speed = 20.0;      // physical speed limit of a state [m/s]
+  int queue_per_race = 8;       // plan requests waiting for one race (429 beyond)
+  int queue_per_worker = 64;    // requests waiting for one worker process (503 beyond)
+  int max_connections = 512;
+  int request_timeout_ms = 10000;  // reading one request, and waiting for its worker
+  int idle_timeout_ms = 60000;     // keep-alive connections with no request
+  int max_log_records = 1000000;   // per race; more is refused (never silently dropped)
+  int max_sim_steps = 20000;
+};
+
+struct ServerConfig {
+  std::string listen = "127.0.0.1:8080";
+  std::string state_dir;  // default: $XDG_STATE_HOME/rapid or ~/.local/state/rapid
+  std::string token;      // bearer token for mutating routes (required off loopback)
+  std::string web_root;   // the dashboard's files; default: web_static next to the sources
+  int workers = 0;        // solver worker processes; 0: one per core
+  bool demo = true;       // create the built-in demo race when the state is empty
+  Limits limits;
+};
+
+// Reads a config file's JSON into `config` (fields present override); errors name the field.
+Expected<bool> read_config_json(std::string_view text, ServerConfig* config);
+Json limits_json(const Limits& limits);
+std::string default_state_dir();
+
+}  // namespace rapid::server

@@ -1,0 +1,538 @@
+#include "http_server.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/write.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <condition_variable>
+#include <deque>
+
+#include "metrics.hpp"
+#include "registry.hpp"
+
+namespace rapid::server {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace asio = boost::asio;
+using tcp = asio::ip::tcp;
+
+namespace {
+
+constexpr std::size_t kWatchQueueLimit = 256;
+
+// Runs one asynchronous operation on the connection's own io_context to completion.
+template <typename Start>
+beast::error_code run_op(asio::io_context& ioc, Start&& start) {
+  beast::error_code result;
+  start([&result](beast::error_code ec, auto&&...) { result = ec; });
+  ioc.restart();
+  ioc.run();
+  return result;
+}
+
+int hex_value(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+// Percent-decoding; false on a malformed escape or a decoded NUL.
+bool url_decode(std::string_view in, std::string* out, bool plus_is_space) {
+  out->clear();
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    char c = in[k];
+    if (c == '%') {
+      if (k + 2 >= in.size()) return false;
+      const int hi = hex_value(in[k + 1]), lo = hex_value(in[k + 2]);
+      if (hi < 0 || lo < 0) return false;
+      c = static_cast<char>(hi * 16 + lo);
+      if (c == '\0') return false;
+      k += 2;
+    } else if (c == '+' && plus_is_space) {
+      c = ' ';
+    }
+    out->push_back(c);
+  }
+  return true;
+}
+
+bool split_target(std::string_view target, HttpRequest* r) {
+  const auto q = target.find('?');
+  if (!url_decode(target.substr(0, q), &r->path, false)) return false;
+  if (r->path.empty() || r->path[0] != '/') return false;
+  if (q == std::string_view::npos) return true;
+  std::string_view rest = target.substr(q + 1);
+  while (!rest.empty()) {
+    const auto amp = rest.find('&');
+    const std::string_view pair = rest.substr(0, amp);
+    const auto eq = pair.find('=');
+    std::string key, value;
+    if (!url_decode(pair.substr(0, eq), &key, true)) return false;
+    if (eq != std::string_view::npos && !url_decode(pair.substr(eq + 1), &value, true)) {
+      return false;
+    }
+    if (!key.empty()) r->query[key] = value;
+    if (amp == std::string_view::npos) break;
+    rest = rest.substr(amp + 1);
+  }
+  return true;
+}
+
+}  // namespace
+
+// One WebSocket connection: the plan exchange and, once asked, watch mode. Lives on its
+// connection's thread; send() may be called from any thread.
+class WsSession : public Watcher, public std::enable_shared_from_this<WsSession> {
+ public:
+  WsSession(asio::io_context& ioc, websocket::stream<beast::tcp_stream>& ws, std::string race,
+            bool may_plan, Registry* registry, const std::string& request_id)
+      : ioc_(ioc),
+        ws_(ws),
+        race_(std::move(race)),
+        may_plan_(may_plan),
+        registry_(registry),
+        request_id_(request_id) {}
+
+  bool send(std::string message) override {
+    std::lock_guard lock(mutex_);
+    if (closed_) return false;
+    if (queued_ >= kWatchQueueLimit) {
+      if (!overflow_) {
+        overflow_ = true;
+        asio::post(ioc_, [self = shared_from_this()] { self->close_slow(); });
+      }
+      return false;
+    }
+    ++queued_;
+    asio::post(ioc_, [self = shared_from_this(), m = std::move(message)]() mutable {
+      self->enqueue(std::move(m));
+    });
+    return true;
+  }
+
+  void run() {
+    read_next();
+    ioc_.restart();
+    ioc_.run();
+    {
+      std::lock_guard lock(mutex_);
+      closed_ = true;
+    }
+    if (watching_) registry_->unwatch(race_, this);
+  }
+
+  void read_next() {
+    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) {
+        self->stop();
+        return;
+      }
+      std::string text = beast::buffers_to_string(self->buffer_.data());
+      self->buffer_.consume(self->buffer_.size());
+      self->on_message(text);
+      if (!self->stopped_) self->read_next();
+    });
+  }
+
+  // The daemon is stopping: a close frame, then the socket.
+  void shutdown() {
+    if (stopped_) return;
+    ws_.async_close(websocket::close_code::going_away,
+                    [self = shared_from_this()](beast::error_code) { self->stop(); });
+  }
+
+ private:
+  // The connection is over: no more sends are accepted, and run() returns at once even with
+  // handlers pending (watchers' posts, Beast's ping timer).
+  void stop() {
+    stopped_ = true;
+    {
+      std::lock_guard lock(mutex_);
+      closed_ = true;
+    }
+    beast::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().close(ignored);
+    ioc_.stop();
+  }
+
+  void close_slow() {
+    enqueue_direct(
+        R"({"type":"error","error":{"code":"slow_consumer","message":"more than 256 messages queued: watch again from the last seq you saw","field":""}})");
+    closing_after_write_ = true;
+  }
+
+  void on_message(const std::string& text) {
+    auto doc = parse_json_body(text);
+    if (!doc) return reply_error(Json(nullptr), doc.error());
+    if (!doc->is_object()) {
+      return reply_error(Json(nullptr), api_error(400, "invalid_type", "expected an object"));
+    }
+    Json id = doc->value("id", Json(nullptr));
+    const std::string type = doc->value("type", "");
+    if (type == "plan") {
+      if (!may_plan_) {
+        return reply_error(
+            id, api_error(401, "unauthorized", "plan messages need the token (?token= or header)"));
+      }
+      const auto started = std::chrono::steady_clock::now();
+      doc->erase("type");
+      doc->erase("id");
+      auto out = registry_->plan(race_, *doc, started);
+      if (!out) return reply_error(id, out.error());
+      std::string prefix = "\"type\":\"plan\",\"id\":" + id.dump();
+      enqueue_direct(out->size() <= 2 ? "{" + prefix + "}" : "{" + prefix + "," + out->substr(1));
+    } else if (type == "watch") {
+      if (watching_) return;
+      std::int64_t from = 0;
+      if (doc->contains("from") && (*doc)["from"].is_number_integer()) {
+        from = (*doc)["from"].get<std::int64_t>();
+      }
+      watching_ = true;
+      auto ok = registry_->watch(race_, from, shared_from_this());
+      if (!ok) {
+        watching_ = false;
+        return reply_error(id, ok.error());
+      }
+    } else {
+      reply_error(id, api_error(400, "invalid_argument", "type is 'plan' or 'watch'", "type"));
+    }
+  }
+
+  void reply_error(const Json& id, const ApiError& e) {
+    Json m = {{"type", "error"},
+              {"id", id},
+              {"error", {{"code", e.code}, {"message", e.message}, {"field", e.field}}}};
+    enqueue_direct(m.dump(-1, ' ', false, Json::error_handler_t::replace));
+  }
+
+  // From a watcher's send (counted in queued_) or from this thread (not counted).
+  void enqueue(std::string m) {
+    {
+      std::lock_guard lock(mutex_);
+      --queued_;
+    }
+    enqueue_direct(std::move(m));
+  }
+  void enqueue_direct(std::string m) {
+    if (stopped_) return;
+    out_.push_back(std::move(m));
+    if (out_.size() == 1) write_next();
+  }
+  void write_next() {
+    ws_.text(true);
+    ws_.async_write(asio::buffer(out_.front()),
+                    [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                      if (ec) return self->stop();
+                      self->out_.pop_front();
+                      if (!self->out_.empty()) {
+                        self->write_next();
+                      } else if (self->closing_after_write_) {
+                        self->stop();
+                      }
+                    });
+  }
+
+  asio::io_context& ioc_;
+  websocket::stream<beast::tcp_stream>& ws_;
+  std::string race_;
+  bool may_plan_;
+  Registry* registry_;
+  std::string request_id_;
+  beast::flat_buffer buffer_;
+  std::deque<std::string> out_;
+  bool stopped_ = false, watching_ = false, closing_after_write_ = false;
+  std::mutex mutex_;  // closed_, queued_, overflow_
+  bool closed_ = false, overflow_ = false;
+  std::size_t queued_ = 0;
+};
+
+struct HttpServer::Impl {
+  ServerConfig config;
+  Router* router;
+  Registry* registry;
+  Metrics* metrics;
+  asio::io_context accept_ioc;
+  tcp::acceptor acceptor{accept_ioc};
+  std::atomic<bool> stopping{false};
+  std::atomic<std::uint64_t> next_request{1};
+  std::mutex mutex;
+  std::condition_variable all_closed;
+  int active = 0;
+  // How to close each connection that waits for a request, and each WebSocket, at stop().
+  std::map<std::uint64_t, std::function<void()>> closers;
+  std::uint64_t next_closer = 1;
+  std::uint64_t add_closer(std::function<void()> f) {
+    std::lock_guard lock(mutex);
+    const std::uint64_t id = next_closer++;
+    closers[id] = std::move(f);
+    return id;
+  }
+  void remove_closer(std::uint64_t id) {
+    std::lock_guard lock(mutex);
+    closers.erase(id);
+  }
+
+  void accept_next() {
+    acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
+      if (ec) {
+        if (!stopping) accept_next();
+        return;
+      }
+      bool full;
+      {
+        std::lock_guard lock(mutex);
+        full = active >= config.limits.max_connections;
+        if (!full) ++active;
+      }
+      if (full) {
+        const std::string body = error_body(api_error(503, "overloaded", "too many connections"));
+        const std::string reply =
+            "HTTP/1.1 503 Service Unavailable\r\nContent-Type: "
+            "application/json\r\nConnection: close\r\nContent-Length: " +
+            std::to_string(body.size()) + "\r\n\r\n" + body;
+        beast::error_code ignored;
+        socket.non_blocking(true, ignored);
+        asio::write(socket, asio::buffer(reply), ignored);
+        socket.close(ignored);
+      } else {
+        const auto protocol = socket.local_endpoint().protocol();
+        const int fd = socket.release();
+        std::thread([this, protocol, fd] { serve(protocol, fd); }).detach();
+      }
+      if (!stopping) accept_next();
+    });
+  }
+
+  void serve(tcp protocol, int fd) {
+    {
+      asio::io_context ioc;
+      beast::tcp_stream stream(ioc);
+      beast::error_code ec;
+      stream.socket().assign(protocol, fd, ec);
+      if (!ec) {
+        stream.socket().set_option(tcp::no_delay(true), ec);
+        serve_http(ioc, stream);
+      }
+    }
+    std::lock_guard lock(mutex);
+    --active;
+    all_closed.notify_all();
+  }
+
+  void write_response(asio::io_context& ioc, beast::tcp_stream& stream, const HttpResponse& r,
+                      bool keep_alive, const std::string& request_id) {
+    http::response<http::string_body> res{static_cast<http::status>(r.status), 11};
+    res.set(http::field::server, "rapid");
+    res.set(http::field::content_type, r.content_type);
+    res.set("X-Request-Id", request_id);
+    for (const auto& [k, v] : r.headers) res.set(k, v);
+    res.keep_alive(keep_alive);
+    res.body() = r.body;
+    res.prepare_payload();
+    stream.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
+    run_op(ioc, [&](auto handler) { http::async_write(stream, res, handler); });
+    metrics->http_request(r.status);
+  }
+
+  void serve_http(asio::io_context& ioc, beast::tcp_stream& stream) {
+    beast::flat_buffer buffer;
+    for (;;) {
+      http::request_parser<http::string_body> parser;
+      parser.header_limit(16 * 1024);
+      parser.body_limit(config.limits.max_body_bytes);
+      if (stopping) return;
+      const std::uint64_t closer = add_closer([&ioc, &stream] {
+        asio::post(ioc, [&stream] {
+          beast::error_code ignored;
+          stream.socket().shutdown(tcp::socket::shutdown_both, ignored);
+          stream.socket().close(ignored);
+        });
+      });
+      stream.expires_after(std::chrono::milliseconds(config.limits.idle_timeout_ms));
+      beast::error_code ec = run_op(
+          ioc, [&](auto handler) { http::async_read_header(stream, buffer, parser, handler); });
+      remove_closer(closer);
+      const std::string request_id = std::to_string(next_request++);
+      if (ec) {
+        if (ec == http::error::header_limit) {
+          write_response(ioc, stream,
+                         error_response(api_error(431, "header_too_large", "headers over 16 KiB")),
+                         false, request_id);
+        } else if (ec != http::error::end_of_stream && ec != beast::error::timeout &&
+                   ec != asio::error::eof && ec != asio::error::operation_aborted &&
+                   ec != asio::error::connection_reset) {
+          write_response(ioc, stream,
+                         error_response(api_error(400, "malformed_request", ec.message())), false,
+                         request_id);
+        }
+        return;
+      }
+      HttpRequest request;
+      request.started = std::chrono::steady_clock::now();
+      request.request_id = request_id;
+      auto& header = parser.get();
+      if (auto len = parser.content_length(); len && *len > config.limits.max_body_bytes) {
+        write_response(
+            ioc, stream,
+            error_response(api_error(413, "body_too_large",
+                                     "bodies are limited to " +
+                                         std::to_string(config.limits.max_body_bytes) + " bytes")),
+            false, request_id);
+        return;
+      }
+      if (beast::iequals(header[http::field::expect], "100-continue")) {
+        static const std::string cont = "HTTP/1.1 100 Continue\r\n\r\n";
+        stream.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
+        run_op(ioc, [&](auto handler) { asio::async_write(stream, asio::buffer(cont), handler); });
+      }
+      stream.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
+      ec = run_op(ioc, [&](auto handler) { http::async_read(stream, buffer, parser, handler); });
+      if (ec) {
+        if (ec == http::error::body_limit) {
+          write_response(ioc, stream,
+                         error_response(api_error(413, "body_too_large", "the body is too large")),
+                         false, request_id);
+        } else if (ec == beast::error::timeout) {
+          write_response(ioc, stream,
+                         error_response(api_error(408, "request_timeout",
+                                                  "the request did not arrive in time")),
+                         false, request_id);
+        }
+        return;
+      }
+      auto req = parser.release();
+      request.method = std::string(req.method_string());
+      request.content_type = std::string(req[http::field::content_type]);
+      request.authorization = std::string(req[http::field::authorization]);
+      const bool keep_alive = req.keep_alive() && !stopping;
+      if (!split_target(req.target(), &request)) {
+        write_response(ioc, stream,
+                       error_response(api_error(400, "invalid_query", "malformed request target")),
+                       false, request_id);
+        return;
+      }
+      if (websocket::is_upgrade(req)) {
+        if (auto race = router->stream_race(request.path)) {
+          serve_websocket(ioc, stream, std::move(req), *race, router->authorized(request),
+                          request_id);
+        } else {
+          write_response(ioc, stream,
+                         error_response(api_error(404, "not_found", "no WebSocket route here")),
+                         false, request_id);
+        }
+        return;
+      }
+      request.body = std::move(req.body());
+      HttpResponse response = router->handle(request);
+      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() -
+                                                                  request.started)
+                            .count();
+      const bool quiet =
+          response.status == 200 &&
+          (request.path.size() > 5 && request.path.rfind("/plan") == request.path.size() - 5);
+      if (quiet || request.path == "/metrics" || request.path == "/healthz") {
+        spdlog::debug("[req {}] {} {} -> {} ({:.2f} ms)", request_id, request.method,
+                      std::string(req.target()), response.status, ms);
+      } else {
+        spdlog::info("[req {}] {} {} -> {} ({:.2f} ms)", request_id, request.method,
+                     std::string(req.target()), response.status, ms);
+      }
+      if (request.method == "HEAD") response.body.clear();
+      write_response(ioc, stream, response, keep_alive, request_id);
+      if (!keep_alive) {
+        beast::error_code ignored;
+        stream.socket().shutdown(tcp::socket::shutdown_send, ignored);
+        return;
+      }
+    }
+  }
+
+  void serve_websocket(asio::io_context& ioc, beast::tcp_stream& stream,
+                       http::request<http::string_body> req, const std::string& race, bool may_plan,
+                       const std::string& request_id) {
+    // Unknown races are refused before the upgrade, with a JSON 404.
+    if (!registry->get_race(race)) {
+      write_response(ioc, stream, error_response(api_error(404, "not_found", "no race " + race)),
+                     false, request_id);
+      return;
+    }
+    stream.expires_never();
+    websocket::stream<beast::tcp_stream> ws(std::move(stream));
+    ws.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws.read_message_max(config.limits.max_body_bytes);
+    beast::error_code ec = run_op(ioc, [&](auto handler) { ws.async_accept(req, handler); });
+    if (ec) return;
+    spdlog::info("[req {}] WebSocket open on race {}", request_id, race);
+    metrics->ws_opened();
+    auto session = std::make_shared<WsSession>(ioc, ws, race, may_plan, registry, request_id);
+    const std::uint64_t closer =
+        add_closer([&ioc, session] { asio::post(ioc, [session] { session->shutdown(); }); });
+    if (stopping) session->shutdown();
+    session->run();
+    remove_closer(closer);
+    metrics->ws_closed();
+    spdlog::info("[req {}] WebSocket closed", request_id);
+  }
+};
+
+HttpServer::HttpServer(const ServerConfig& config, Router* router, Registry* registry,
+                       Metrics* metrics)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->config = config;
+  impl_->router = router;
+  impl_->registry = registry;
+  impl_->metrics = metrics;
+}
+
+HttpServer::~HttpServer() {
+  stop();
+}
+
+Expected<bool> HttpServer::listen(const std::string& host, unsigned short port) {
+  beast::error_code ec;
+  const auto address = asio::ip::make_address(host, ec);
+  if (ec) return api_error(400, "invalid_argument", "not an IP address: " + host, "listen");
+  const tcp::endpoint endpoint(address, port);
+  auto& a = impl_->acceptor;
+  a.open(endpoint.protocol(), ec);
+  if (!ec) a.set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) a.bind(endpoint, ec);
+  if (!ec) a.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    return api_error(500, "internal",
+                     "cannot listen on " + host + ":" + std::to_string(port) + ": " + ec.message(),
+                     "listen");
+  }
+  return true;
+}
+
+unsigned short HttpServer::port() const {
+  beast::error_code ec;
+  return impl_->acceptor.local_endpoint(ec).port();
+}
+
+void HttpServer::run() {
+  impl_->accept_next();
+  impl_->accept_ioc.run();
+  std::unique_lock lock(impl_->mutex);
+  impl_->all_closed.wait(lock, [this] { return impl_->active == 0; });
+}
+
+void HttpServer::stop() {
+  if (impl_->stopping.exchange(true)) return;
+  asio::post(impl_->accept_ioc, [this] {
+    beast::error_code ignored;
+    impl_->acceptor.close(ignored);
+  });
+  std::lock_guard lock(impl_->mutex);
+  for (auto& [id, close] : impl_->closers) close();
+}
+
+}  // namespace rapid::server

@@ -1,0 +1,44 @@
+#pragma once
+// Plain request/response values between the HTTP transport (http_server.cpp) and the routes
+// (routes.cpp), so routes know nothing of Beast.
+#include <chrono>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "api_error.hpp"
+
+namespace rapid::server {
+
+struct HttpRequest {
+  std::string method;  // "GET", "POST", ...
+  std::string path;    // decoded path, no query
+  std::map<std::string, std::string> query;
+  std::map<std::string, std::string> params;  // {name} segments of the matched route
+  std::string body;
+  std::string content_type;
+  std::string authorization;
+  std::string request_id;
+  std::chrono::steady_clock::time_point started;
+};
+
+struct HttpResponse {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+inline HttpResponse json_response(int status, std::string body) {
+  HttpResponse r;
+  r.status = status;
+  r.body = std::move(body);
+  return r;
+}
+
+inline HttpResponse error_response(const ApiError& e) {
+  return json_response(e.status, error_body(e));
+}
+
+}  // namespace rapid::server

@@ -1,0 +1,15 @@
+#pragma once
+// The daemon's simulations as JSON: one step for watchers (docs/api.md, "sim_step") and a race's
+// result (the fields of `rapid sim --json` without the per-step log).
+#include <string>
+
+#include "json_in.hpp"
+#include "race_json.hpp"
+#include "rapid/solver/simulator.hpp"
+
+namespace rapid::server {
+
+Json sim_step_json(const solver::SimStepReport& report, const RaceDef& race);
+Json sim_result_json(const solver::SimSession& session, const std::string& track_label);
+
+}  // namespace rapid::server

@@ -1,0 +1,211 @@
+#include "worker_pool.hpp"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstring>
+#include <future>
+
+#include "frame.hpp"
+
+extern char** environ;
+
+namespace rapid::server {
+
+struct WorkerPool::Pending {
+  std::promise<Expected<WorkerReply>> promise;
+};
+
+struct WorkerPool::Worker {
+  int index = 0;
+  pid_t pid = -1;
+  int fd = -1;
+  std::mutex write_mutex;
+  std::mutex pending_mutex;
+  std::map<std::uint64_t, std::shared_ptr<Pending>> pending;
+  std::atomic<int> in_flight{0};
+  std::thread reader;
+  std::mutex spawn_mutex;
+  std::condition_variable spawned;
+  bool alive = false;
+};
+
+WorkerPool::WorkerPool(int workers, std::string exe, int queue_limit, EventHandler on_event,
+                       RestartHandler on_restart)
+    : exe_(std::move(exe)),
+      queue_limit_(queue_limit),
+      on_event_(std::move(on_event)),
+      on_restart_(std::move(on_restart)) {
+  for (int k = 0; k < workers; ++k) {
+    auto w = std::make_unique<Worker>();
+    w->index = k;
+    spawn(*w);
+    workers_.push_back(std::move(w));
+  }
+  for (int k = 0; k < workers; ++k) {
+    workers_[static_cast<std::size_t>(k)]->reader = std::thread([this, k] { reader(k); });
+  }
+}
+
+WorkerPool::~WorkerPool() {
+  shutdown();
+}
+
+void WorkerPool::spawn(Worker& w) {
+  int fds[2];
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, fds) != 0) {
+    std::lock_guard lock(w.spawn_mutex);
+    w.alive = false;
+    return;
+  }
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, fds[1], 3);  // dup2 clears CLOEXEC on fd 3
+  const std::string fd_arg = "3";
+  std::vector<char*> argv = {const_cast<char*>(exe_.c_str()), const_cast<char*>("worker"),
+                             const_cast<char*>("--fd"), const_cast<char*>(fd_arg.c_str()), nullptr};
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, exe_.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  ::close(fds[1]);
+  std::lock_guard lock(w.spawn_mutex);
+  if (rc != 0) {
+    ::close(fds[0]);
+    w.alive = false;
+    return;
+  }
+  w.pid = pid;
+  w.fd = fds[0];
+  w.alive = true;
+}
+
+int WorkerPool::in_flight(int worker) const {
+  return workers_[static_cast<std::size_t>(worker)]->in_flight.load();
+}
+
+Expected<WorkerReply> WorkerPool::call(int worker, Json request,
+                                       std::chrono::milliseconds timeout) {
+  if (stopping_) return api_error(503, "overloaded", "the daemon is shutting down");
+  Worker& w = *workers_[static_cast<std::size_t>(worker)];
+  if (w.in_flight.load() >= queue_limit_) {
+    return api_error(503, "overloaded", "the solver worker's queue is full; retry later");
+  }
+  const std::uint64_t id = next_id_++;
+  request["id"] = id;
+  auto pending = std::make_shared<Pending>();
+  auto future = pending->promise.get_future();
+  {
+    std::lock_guard lock(w.pending_mutex);
+    w.pending[id] = pending;
+  }
+  ++w.in_flight;
+  bool written = false;
+  {
+    std::lock_guard lock(w.write_mutex);
+    int fd;
+    {
+      std::lock_guard spawn_lock(w.spawn_mutex);
+      fd = w.alive ? w.fd : -1;
+    }
+    written = fd >= 0 && write_frame(fd, request.dump());
+  }
+  auto forget = [&] {
+    std::lock_guard lock(w.pending_mutex);
+    if (w.pending.erase(id) != 0) --w.in_flight;
+  };
+  if (!written) {
+    forget();
+    return api_error(503, "overloaded", "the solver worker is restarting; retry");
+  }
+  if (future.wait_for(timeout) != std::future_status::ready) {
+    forget();
+    return api_error(503, "overloaded", "no answer from the solver worker in time");
+  }
+  return future.get();
+}
+
+void WorkerPool::reader(int index) {
+  Worker& w = *workers_[static_cast<std::size_t>(index)];
+  for (;;) {
+    int fd;
+    {
+      std::lock_guard lock(w.spawn_mutex);
+      fd = w.alive ? w.fd : -1;
+    }
+    Frame frame;
+    while (fd >= 0 && read_frame(fd, &frame)) {
+      Json header = Json::parse(frame.header, nullptr, false);
+      if (header.is_discarded()) continue;
+      if (header.contains("event")) {
+        if (on_event_) on_event_(index, header, std::move(frame.body));
+        continue;
+      }
+      const std::uint64_t id = header.value("id", std::uint64_t{0});
+      std::shared_ptr<Pending> p;
+      {
+        std::lock_guard lock(w.pending_mutex);
+        auto it = w.pending.find(id);
+        if (it != w.pending.end()) {
+          p = it->second;
+          w.pending.erase(it);
+          --w.in_flight;
+        }
+      }
+      if (!p) continue;  // its caller timed out
+      if (header.value("ok", false)) {
+        p->promise.set_value(WorkerReply{std::move(header), std::move(frame.body)});
+      } else {
+        const Json& e = header["error"];
+        p->promise.set_value(api_error(e.value("status", 500), e.value("code", "internal"),
+                                       e.value("message", ""), e.value("field", "")));
+      }
+    }
+    // The channel is closed: the worker died, or we are stopping.
+    {
+      std::lock_guard lock(w.pending_mutex);
+      for (auto& [id, p] : w.pending) {
+        p->promise.set_value(
+            api_error(500, "internal", "the solver worker died while answering; it is restarted"));
+      }
+      w.in_flight -= static_cast<int>(w.pending.size());
+      w.pending.clear();
+    }
+    {
+      std::lock_guard lock(w.write_mutex);
+      std::lock_guard spawn_lock(w.spawn_mutex);
+      if (w.fd >= 0) ::close(w.fd);
+      w.fd = -1;
+      w.alive = false;
+    }
+    if (w.pid > 0) {
+      int status = 0;
+      ::waitpid(w.pid, &status, 0);
+      w.pid = -1;
+    }
+    if (stopping_) return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));  // no respawn storm
+    {
+      std::lock_guard lock(w.write_mutex);
+      spawn(w);
+    }
+    ++restarts_;
+    if (on_restart_) std::thread([this, index] { on_restart_(index); }).detach();
+  }
+}
+
+void WorkerPool::shutdown() {
+  if (stopping_.exchange(true)) return;
+  for (auto& w : workers_) {
+    std::lock_guard lock(w->spawn_mutex);
+    if (w->fd >= 0) ::shutdown(w->fd, SHUT_RDWR);
+  }
+  for (auto& w : workers_) {
+    if (w->reader.joinable()) w->reader.join();
+  }
+}
+
+}  // namespace rapid::server

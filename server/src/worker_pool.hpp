@@ -1,0 +1,67 @@
+#pragma once
+// The daemon's side of its solver workers (worker.hpp): spawns them (this executable, `rapid
+// worker`), sends requests, matches replies, delivers events, and respawns a worker that died
+// (its races' planners restart cold). Thread-safe.
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "api_error.hpp"
+#include "json_in.hpp"
+
+namespace rapid::server {
+
+struct WorkerReply {
+  Json header;       // the worker's reply header (ok == true)
+  std::string body;  // its body, JSON text or empty
+};
+
+class WorkerPool {
+ public:
+  // Events: (worker, header, body). Restarts: (worker) after a respawn, from a thread of its own.
+  using EventHandler = std::function<void(int, const Json&, std::string&&)>;
+  using RestartHandler = std::function<void(int)>;
+
+  // `exe`: the rapid binary; each worker runs `exe worker --fd 3`.
+  WorkerPool(int workers, std::string exe, int queue_limit, EventHandler on_event,
+             RestartHandler on_restart);
+  ~WorkerPool();
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+
+  int size() const { return static_cast<int>(workers_.size()); }
+  int in_flight(int worker) const;
+  int restarts() const { return restarts_.load(); }
+
+  // Sends `request` (an "id" is added) and waits for the reply. Errors: 503 overloaded (the
+  // worker's queue is full, or no reply within `timeout`), 500 internal (the worker died while
+  // answering: it is respawned), or the worker's own error reply.
+  Expected<WorkerReply> call(int worker, Json request, std::chrono::milliseconds timeout);
+
+  // Stops accepting calls, closes the channels, waits for the workers to exit.
+  void shutdown();
+
+ private:
+  struct Pending;
+  struct Worker;
+  void spawn(Worker& w);
+  void reader(int index);
+
+  std::string exe_;
+  int queue_limit_;
+  EventHandler on_event_;
+  RestartHandler on_restart_;
+  std::vector<std::unique_ptr<Worker>> workers_;
+  std::atomic<std::uint64_t> next_id_{1};
+  std::atomic<int> restarts_{0};
+  std::atomic<bool> stopping_{false};
+};
+
+}  // namespace rapid::server
