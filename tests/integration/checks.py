@@ -91,7 +91,7 @@ def _model_limits(info: Mapping[str, Any], model: str) -> Mapping[str, Any]:
     if model == "quadrotor":
         fallback["v_max"] = 1.8
     if isinstance(entry, Mapping):
-        limits = entry.get("limits") or entry.get("default_limits") or {}
+        limits = entry.get("defaults") or entry.get("limits") or entry.get("default_limits") or {}
         fallback.update({k: v for k, v in limits.items() if isinstance(v, (int, float))})
     return fallback
 

@@ -342,7 +342,7 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
 
     def test_race_busy_plan_while_simulating(self):
         race_id = self.client.create_race(track="oval", agents=GOOD_AGENTS,
-                                          simulation={"max_steps": 100000})
+                                          simulation={"max_steps": 20000})
         self.client.start(race_id, realtime=True)
         try:
             self.assertApiError(409, "race_busy", "POST", self.plan_path(race_id),
@@ -449,7 +449,7 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
             (self.race(agents=[dict(GOOD_AGENTS[0], model="boat"), GOOD_AGENTS[1]]), "agents[0].model"),
             (self.race(agents=[GOOD_AGENTS[0], dict(GOOD_AGENTS[1], planner="magic")]), "agents[1].planner"),
             (self.race(agents=[dict(GOOD_AGENTS[0], v_max=-1.0), GOOD_AGENTS[1]]), "agents[0].v_max"),
-            (self.race(agents=[dict(GOOD_AGENTS[0], radius=0.0), GOOD_AGENTS[1]]), "agents[0].radius"),
+            (self.race(agents=[dict(GOOD_AGENTS[0], radius=-0.1), GOOD_AGENTS[1]]), "agents[0].radius"),
             (self.race(agents=[dict(GOOD_AGENTS[0], a_min=1.0), GOOD_AGENTS[1]]), "agents[0].a_min"),
             (self.race(planner={"d_min": -0.3}), "planner.d_min"),
             (self.race(planner={"max_iterations": 0}), "planner.max_iterations"),

@@ -120,8 +120,8 @@ class PersistenceTest(unittest.TestCase):
                 self.assertTrue(same(a, b), diff(a, b))
         # Seqs go on after the restart: a new plan gets a larger seq.
         race_id = before["races"][0]
-        last_seq = log_before[race_id][-1]["seq"]
         self.client = self.daemon.client()
+        last_seq = list(self.client.log(race_id))[-1]["seq"]
         self.client.plan(race_id, before["answered"][race_id][-1]["request"]["states"], ego="ego")
         new = list(self.client.log(race_id, from_seq=last_seq + 1))
         self.assertEqual(len(new), 1, new)
@@ -187,7 +187,7 @@ class PersistenceTest(unittest.TestCase):
         c = self.client
         race_id = c.create_race(track="oval", agents=[{"id": "a", "model": "dubins"},
                                                       {"id": "b", "model": "dubins"}],
-                                simulation={"max_steps": 100000})
+                                simulation={"max_steps": 20000})
         c.start(race_id, realtime=True)
         # An open keep-alive connection and a long log read must not hold the shutdown.
         c.health()
