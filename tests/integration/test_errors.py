@@ -186,13 +186,19 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
     def test_not_finite(self):
         body = json.dumps({"states": self.states()}).replace("1.0, 0.0]}", "1e999, 0.0]}")
         self.assertIn("1e999", body)
-        self.assertApiError(400, "not_finite", "POST", self.plan_path(), body, "states.a1[2]")
-        body = '{"states": {"a0": [2.5, 0.35, 1.0, 0.0], "a1": [-1e400, -0.35, 1.0, 0.0]}}'
-        self.assertApiError(400, "not_finite", "POST", self.plan_path(), body, "states.a1[0]")
         race = json.dumps(self.race()).replace('"v_max": 2.4', '"v_max": 1e999')
-        self.assertApiError(400, "not_finite", "POST", "/api/v1/races", race, "agents[0].v_max")
+        cases = [
+            ("plan 1e999", self.plan_path(), body, "states.a1[2]"),
+            ("plan -1e400", self.plan_path(),
+             '{"states": {"a0": [2.5, 0.35, 1.0, 0.0], "a1": [-1e400, -0.35, 1.0, 0.0]}}',
+             "states.a1[0]"),
+            ("race v_max 1e999", "/api/v1/races", race, "agents[0].v_max"),
+        ]
+        for name, path, text, field in cases:
+            with self.subTest(name):
+                self.assertApiError(400, "not_finite", "POST", path, text, field)
         # NaN and Infinity are not JSON: malformed or not_finite, never accepted.
-        for token in ("NaN", "Infinity"):
+        for token in ("NaN", "Infinity", "-Infinity"):
             body = '{"states": {"a0": [2.5, 0.35, %s, 0.0], "a1": [1.3, -0.35, 1.0, 0.0]}}' % token
             with self.subTest(token=token):
                 self.assertApiError(400, "not_finite", "POST", self.plan_path(), body,
@@ -405,21 +411,22 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
         path = os.path.join(self.daemon.workdir, "big.json")
         with open(path, "w") as f:
             f.write('{"track": "hairpin", "pad": "' + "x" * (limit + 10) + '"}')
-        code, text, _ = curl(self.daemon, "POST", "/api/v1/races", data_file=path)
-        self.assertEqual(code, 413, text[:300])
-        self.assertEqual(json.loads(text)["error"]["code"], "body_too_large")
         csv_path = os.path.join(self.daemon.workdir, "big.csv")
         with open(csv_path, "w") as f:
             line = "0.000000000,0.000000000,1.000000000,1.000000000\n"
             f.write(line * (limit // len(line) + 2))
-        code, text, _ = curl(self.daemon, "POST", "/api/v1/tracks?name=huge", data_file=csv_path,
-                             content_type="text/csv")
-        self.assertEqual(code, 413, text[:300])
-        self.assertEqual(json.loads(text)["error"]["code"], "body_too_large")
-        # Just under the limit is parsed (and is then an unknown field, not a 413).
-        with open(path, "w") as f:
+        for name, route, data, ctype in (("race", "/api/v1/races", path, "application/json"),
+                                         ("track", "/api/v1/tracks?name=huge", csv_path, "text/csv"),
+                                         ("plan", self.plan_path(), path, "application/json")):
+            with self.subTest(name):
+                code, text, _ = curl(self.daemon, "POST", route, data_file=data, content_type=ctype)
+                self.assertEqual(code, 413, text[:300])
+                self.assertEqual(json.loads(text)["error"]["code"], "body_too_large")
+        # Just under the limit is parsed (and is then a wrong field, not a 413).
+        under = os.path.join(self.daemon.workdir, "under.json")
+        with open(under, "w") as f:
             f.write('{"track": "hairpin", "pad": "' + "x" * (limit - 100) + '"}')
-        code, text, _ = curl(self.daemon, "POST", "/api/v1/races", data_file=path)
+        code, text, _ = curl(self.daemon, "POST", "/api/v1/races", data_file=under)
         self.assertEqual(code, 400, text[:300])
         self.assertIn(json.loads(text)["error"]["code"], ("unknown_field", "missing_field"))
 

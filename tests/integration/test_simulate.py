@@ -105,8 +105,11 @@ class SimulationTest(DaemonTestCase):
         records = self.check_sim_log(race_id)
         self.assertEqual(len(records), result["steps"])
         kinds = [r["kind"] for r in self.client.log(race_id)]
-        self.assertIn("sim_result", kinds)
-        self.assertEqual(kinds[-1], "sim_result")
+        with self.subTest("log kinds are plan, sim_step, sim_reset, sim_result"):
+            self.assertEqual(set(kinds) - {"plan", "sim_step", "sim_reset", "sim_result"}, set())
+        with self.subTest("the log ends with sim_result"):
+            self.assertIn("sim_result", kinds)
+            self.assertEqual(kinds[-1], "sim_result")
         # Deterministic: a reset and a second run give the same race.
         sim2 = self.client.reset(race_id)
         self.assertSimState(sim2, "idle")
@@ -152,10 +155,11 @@ class SimulationTest(DaemonTestCase):
         self.assertSimState(sim, "idle")
         self.assertEqual(sim["step"], 0)
         kinds = [r["kind"] for r in c.log(race_id)]
-        self.assertNotIn("sim_step", kinds, "reset must clear the race's log")
+        with self.subTest("reset clears the race's log"):
+            self.assertNotIn("sim_step", kinds, "reset must clear the race's log")
         # From the initial states again: the first step equals a fresh race's first step.
         c.step(race_id)
-        first = [r for r in c.log(race_id) if r["kind"] == "sim_step"][0]
+        first = [r for r in c.log(race_id) if r["kind"] == "sim_step"][-1]
         other = self.new_race()
         c.step(other)
         fresh = [r for r in c.log(other) if r["kind"] == "sim_step"][0]

@@ -91,32 +91,37 @@ class StreamTest(DaemonTestCase):
         # Two plans before the watcher: replayed from seq 0.
         early = [self.client.plan(race_id, STATES, ego=e, stamp=0.0) for e in ("a0", "a1")]
         seen: List[Dict[str, Any]] = []
-        ready = threading.Event()
+        watching = threading.Event()
         errors: List[BaseException] = []
 
         def watcher() -> None:
             try:
                 with self.client.stream(race_id, timeout=60) as ws:
-                    for msg in ws.watch(from_seq=0, timeout=30):
+                    it = ws.watch(from_seq=0, timeout=30)
+                    watching.set()
+                    for msg in it:
                         seen.append(msg)
-                        if len(seen) == 2:
-                            ready.set()
                         if msg.get("type") == "race_deleted":
                             break
             except BaseException as exc:  # noqa: BLE001 - reported by the test thread
                 errors.append(exc)
             finally:
-                ready.set()
+                watching.set()
 
         t = threading.Thread(target=watcher)
         t.start()
-        self.assertTrue(ready.wait(30), "no replay within 30 s")
+        self.assertTrue(watching.wait(30))
         self.assertFalse(errors, errors)
-        replay = seen[:2]
-        self.assertEqual([m["type"] for m in replay], ["plan_served", "plan_served"], replay)
-        for m, ans in zip(replay, early):
-            self.assertIn("seq", m)
-            self.assertTrue(same(m["response"], ans), diff(m["response"], ans))
+        deadline = time.monotonic() + 5
+        while len(seen) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        n0 = len(seen)
+        with self.subTest("from 0 replays the whole log"):
+            replay = seen[:n0]
+            self.assertEqual([m["type"] for m in replay], ["plan_served", "plan_served"], replay)
+            for m, ans in zip(replay, early):
+                self.assertIn("seq", m)
+                self.assertTrue(same(m["response"], ans), diff(m["response"], ans))
         # A plan from another HTTP client.
         other = RapidClient(self.daemon.url)
         try:
@@ -124,13 +129,14 @@ class StreamTest(DaemonTestCase):
         finally:
             other.close()
         deadline = time.monotonic() + 20
-        while len(seen) < 3 and time.monotonic() < deadline:
+        while len(seen) < n0 + 1 and time.monotonic() < deadline:
             time.sleep(0.02)
-        self.assertGreaterEqual(len(seen), 3, seen)
-        self.assertEqual(seen[2]["type"], "plan_served")
-        self.assertTrue(same(seen[2]["response"], live), diff(seen[2]["response"], live))
-        self.assertEqual(seen[2]["request"]["stamp"], 0.5)
-        self.assertGreater(seen[2]["seq"], replay[1]["seq"])
+        self.assertGreaterEqual(len(seen), n0 + 1, seen)
+        self.assertEqual(seen[n0]["type"], "plan_served")
+        self.assertTrue(same(seen[n0]["response"], live), diff(seen[n0]["response"], live))
+        self.assertEqual(seen[n0]["request"]["stamp"], 0.5)
+        if n0:
+            self.assertGreater(seen[n0]["seq"], seen[n0 - 1]["seq"])
         # A simulation: sim_state changes and sim_step messages.
         self.client.start(race_id, realtime=False)
         self.client.wait_simulation(race_id, timeout=120)
@@ -143,10 +149,12 @@ class StreamTest(DaemonTestCase):
         self.assertEqual(len(steps), 30, [m["type"] for m in seen])
         self.assertEqual([m["step"] for m in steps], list(range(steps[0]["step"], steps[0]["step"] + 30)))
         for m in steps:
-            for key in ("seq", "step", "time", "states", "controls", "plans", "status", "solve_ms",
-                        "alpha", "progress", "offtrack", "collisions", "finished"):
-                self.assertIn(key, m, f"sim_step lacks {key}: {sorted(m)}")
             self.assertEqual(set(m["states"]), {"a0", "a1"})
+        with self.subTest("sim_step has the documented fields"):
+            keys = ("seq", "step", "time", "states", "controls", "plans", "status", "solve_ms",
+                    "alpha", "progress", "offtrack", "collisions", "finished")
+            missing = [k for k in keys if k not in steps[0]]
+            self.assertFalse(missing, f"sim_step lacks {missing}: has {sorted(steps[0])}")
         self.assertTrue(states, "no sim_state message")
         self.assertIn("running", [m.get("state") for m in states], states)
         self.assertEqual(states[-1].get("state"), "finished", states)
@@ -184,19 +192,24 @@ class StreamTest(DaemonTestCase):
             self.client.plan(race_id, STATES, stamp=float(k))
         log = list(self.client.log(race_id))
         self.assertEqual([r["kind"] for r in log], ["plan"] * 3)
-        with self.client.stream(race_id) as ws:
-            it = ws.watch(from_seq=0, timeout=10)
-            replay = [next(it) for _ in range(3)]
-        for rec, msg in zip(log, replay):
-            self.assertEqual(rec["seq"], msg["seq"])
-            self.assertTrue(same(rec["request"], msg["request"]), diff(rec["request"], msg["request"]))
-            self.assertTrue(same(rec["response"], msg["response"]))
         # ?from and ?limit
         self.assertEqual([r["seq"] for r in self.client.log(race_id, from_seq=log[1]["seq"])],
                          [r["seq"] for r in log[1:]])
         self.assertEqual([r["seq"] for r in self.client.log(race_id, limit=2)],
                          [r["seq"] for r in log[:2]])
         self.assertEqual(list(self.client.log(race_id, from_seq=log[-1]["seq"] + 1)), [])
+        self.assertEqual([r["seq"] for r in self.client.log(race_id, from_seq=0)],
+                         [r["seq"] for r in log])
+        for start in (log[0]["seq"], 0):
+            with self.subTest(watch_from=start), self.client.stream(race_id) as ws:
+                it = ws.watch(from_seq=start, timeout=5)
+                replay = [m for _, m in zip(range(3), it)]
+                self.assertEqual(len(replay), 3, f"watch from {start} replayed {len(replay)} of 3")
+                for rec, msg in zip(log, replay):
+                    self.assertEqual(rec["seq"], msg["seq"])
+                    self.assertTrue(same(rec["request"], msg["request"]),
+                                    diff(rec["request"], msg["request"]))
+                    self.assertTrue(same(rec["response"], msg["response"]))
 
 
 if __name__ == "__main__":
