@@ -1,0 +1,285 @@
+// The dashboard in a real browser against a real daemon: a live simulated race (agents move along
+// the track, the solve-time plot gains points, the leader board updates, pause / step / reset), a
+// race made with the form and run to its finish, a race driven from outside through POST /plan,
+// the replay of a finished race with the time slider, SVG and JSON export, and what the page says
+// when the daemon goes away. Any console error or page error fails the test it happens in.
+import assert from "node:assert/strict";
+import fs from "node:fs";
+import path from "node:path";
+import { after, before, test } from "node:test";
+import { api, ARTIFACTS, screenshot, startBrowser, startDaemon } from "./harness.mjs";
+
+let daemon, browser, page;
+const tracks = new Map();
+
+before(async () => {
+  fs.rmSync(ARTIFACTS, { recursive: true, force: true });
+  fs.mkdirSync(ARTIFACTS, { recursive: true });
+  daemon = await startDaemon();
+  browser = await startBrowser();
+  page = browser.page;
+});
+
+after(async () => {
+  await browser?.close();
+  await daemon?.stop();
+});
+
+function noProblems() {
+  const p = browser.problems.splice(0);
+  assert.deepEqual(p, [], `the page logged errors:\n${p.join("\n")}`);
+}
+
+async function track(name) {
+  if (!tracks.has(name)) tracks.set(name, await api(daemon.base, "GET", `/tracks/${name}`));
+  return tracks.get(name);
+}
+
+// Distance from p to the centerline, and the larger half-width there.
+function nearCenterline(t, p) {
+  let best = Infinity, w = 0;
+  t.centerline.forEach(([x, y], i) => {
+    const d = Math.hypot(p[0] - x, p[1] - y);
+    if (d < best) { best = d; w = Math.max(t.w_left[i], t.w_right[i]); }
+  });
+  return { d: best, w };
+}
+
+async function view(page) {
+  return page.evaluate(() => {
+    const agents = {};
+    for (const g of document.querySelectorAll("#track-view [data-agent]")) {
+      const m = /translate\(([-\d.e]+),([-\d.e]+)\)/.exec(g.getAttribute("transform"));
+      agents[g.dataset.agent] = [Number(m[1]), -Number(m[2])];
+    }
+    const rows = [...document.querySelectorAll("#leaderboard tr[data-agent]")].map((tr) => ({
+      id: tr.dataset.agent,
+      position: Number(tr.dataset.position),
+      progress: Number(tr.querySelector("[data-progress]")?.textContent),
+      text: tr.textContent.replace(/\s+/g, " ").trim(),
+    }));
+    const trails = {};
+    for (const t of document.querySelectorAll("#track-view [data-trail]")) trails[t.dataset.trail] = Number(t.dataset.points);
+    return {
+      agents, rows, trails,
+      plans: [...document.querySelectorAll("#track-view [data-plan]")].map((p) => p.dataset.plan),
+      points: Number(document.querySelector("#solve-plot").dataset.points),
+      step: Number(document.querySelector("#sim-step").textContent),
+      time: Number(document.querySelector("#sim-time").textContent),
+      state: document.querySelector("#sim-state").textContent,
+      mode: document.querySelector("#mode-line").textContent,
+      alpha: document.querySelector("#alpha-line").textContent,
+    };
+  });
+}
+
+const waitFor = (fn, arg, timeout = 30000) => page.waitForFunction(fn, arg, { timeout, polling: 100 });
+const waitStep = (n, timeout) => waitFor((k) => Number(document.querySelector("#sim-step").textContent) >= k, n, timeout);
+const waitState = (s, timeout) => waitFor((x) => document.querySelector("#sim-state").textContent === x, s, timeout);
+
+let ovalRace = null;
+
+test("a live simulated race: agents move along the track, the plot gains points, the board updates", async () => {
+  await page.goto(`${daemon.base}/`);
+  await page.waitForSelector('#conn[data-state="ok"]');
+  await waitFor(() => document.querySelector("#race-title").textContent.includes("demo"));
+  await page.waitForSelector('#leaderboard tr[data-agent="rapid"]');
+  await page.waitForSelector('#track-view [data-line="start"]', { state: "attached" });
+  await page.waitForSelector('#track-view [data-line="finish"]', { state: "attached" });
+  await screenshot(page, "01-loaded");
+
+  await page.click("#btn-start");
+  await waitStep(8);
+  const a = await view(page);
+  await waitStep(a.step + 12);
+  const b = await view(page);
+  const hairpin = await track("hairpin");
+  for (const id of ["rapid", "reactive"]) {
+    assert.ok(a.agents[id] && b.agents[id], `agent ${id} is drawn`);
+    const moved = Math.hypot(b.agents[id][0] - a.agents[id][0], b.agents[id][1] - a.agents[id][1]);
+    assert.ok(moved > 0.5, `${id} moved ${moved.toFixed(2)} m in ${b.step - a.step} steps`);
+    for (const v of [a, b]) {
+      const { d, w } = nearCenterline(hairpin, v.agents[id]);
+      assert.ok(d < w + 0.3, `${id} at ${v.agents[id]} is on the track (${d.toFixed(2)} m from the centerline)`);
+    }
+    const pa = a.rows.find((r) => r.id === id).progress, pb = b.rows.find((r) => r.id === id).progress;
+    assert.ok(pb > pa, `${id}'s progress on the board went ${pa} -> ${pb}`);
+    assert.ok(b.trails[id] > a.trails[id], `${id}'s trail grew`);
+  }
+  assert.ok(b.points > a.points && a.points > 0, `the solve-time plot gained points: ${a.points} -> ${b.points}`);
+  assert.deepEqual(b.rows.map((r) => r.position), [1, 2]);
+  assert.ok(b.rows[0].progress >= b.rows[1].progress, "the board is in race order");
+  assert.deepEqual([...b.plans].sort(), ["rapid", "reactive"], "both planned horizons are drawn");
+  assert.match(b.alpha, /alpha/);
+  await screenshot(page, "02-live");
+
+  await page.click("#btn-pause");
+  await waitState("paused");
+  await page.waitForTimeout(300);  // a step in flight when pause arrived
+  const paused = await view(page);
+  await page.waitForTimeout(600);
+  assert.equal((await view(page)).step, paused.step, "no steps while paused");
+  await page.click("#btn-step");
+  await waitStep(paused.step + 1);
+  await page.waitForTimeout(400);
+  assert.equal((await view(page)).step, paused.step + 1, "one step per Step");
+
+  await page.click("#btn-reset");
+  await waitState("idle");
+  await waitFor(() => document.querySelector("#solve-plot").dataset.points === "0");
+  const reset = await view(page);
+  assert.equal(Object.keys(reset.agents).length, 0, "a reset race shows no snapshot");
+  noProblems();
+});
+
+test("a race made with the form runs to its finish; the board ends in the daemon's order", async () => {
+  await page.selectOption("#track-select", "oval");
+  await page.fill("#agent-count", "3");
+  await page.waitForSelector("#agent-rows tr:nth-child(3)");
+  await page.selectOption("#agent-rows tr:nth-child(3) .a-planner", "reactive");
+  await page.fill("#agent-rows tr:nth-child(3) .a-v", "2.3");
+  await page.click("#create-race");
+  await waitFor(() => /race r[0-9a-f]{12} · oval/.test(document.querySelector("#race-title").textContent));
+  ovalRace = (await page.textContent("#race-title")).match(/r[0-9a-f]{12}/)[0];
+  const def = await api(daemon.base, "GET", `/races/${ovalRace}`);
+  assert.deepEqual(def.definition.agents.map((x) => [x.id, x.planner, x.v_max]),
+                   [["car1", "rapid", 2.4], ["car2", "reactive", 2.5], ["car3", "reactive", 2.3]]);
+  await page.waitForSelector('#track-view [data-line="start / finish"]', { state: "attached" });
+
+  await page.uncheck("#realtime");
+  await page.click("#btn-start");
+  await waitStep(30, 60000);
+  await screenshot(page, "03-oval-racing");
+  await waitState("finished", 240000);
+  const sim = await api(daemon.base, "GET", `/races/${ovalRace}/simulation`);
+  assert.equal(sim.state, "finished");
+  const ids = sim.result.agents.map((x) => x.id);
+  await waitFor((n) => document.querySelectorAll("#leaderboard tr[data-agent]").length === n, ids.length);
+  const v = await view(page);
+  assert.deepEqual(v.rows.map((r) => r.id), sim.result.order.map((i) => ids[i]),
+                   "the board's order is the simulation's final order");
+  const finishedOnBoard = (await page.$$("#leaderboard .tag.fin")).length;
+  assert.equal(finishedOnBoard, sim.result.finished.filter(Boolean).length, "every finisher is marked");
+  assert.equal(v.points, sim.result.solve_ms.reduce((n, s) => n + s.count, 0),
+               "one plot point per plan the simulation counted");
+  await screenshot(page, "04-oval-finished");
+  noProblems();
+});
+
+test("a race driven from outside through POST /plan is watched live and after a reload", async () => {
+  const { race_id: id } = await api(daemon.base, "POST", "/races", {
+    track: "hairpin",
+    agents: [{ id: "ego", model: "dubins", v_max: 2.4, planner: "rapid" },
+             { id: "opp", model: "dubins", v_max: 2.5, planner: "reactive" }],
+  });
+  await page.fill("#race-id", id);
+  await page.click("#btn-watch");
+  await waitFor((x) => document.querySelector("#race-title").textContent.includes(x), id);
+  await waitFor(() => document.querySelector("#mode-line").textContent.includes("live"));
+
+  // A client that trusts the plans: each agent moves to its own plan's next state.
+  let states = { ego: [2.5, 0.35, 1.0, 0.0], opp: [1.3, -0.35, 1.0, 0.0] };
+  const stamps = 30;
+  let last = null;
+  for (let k = 0; k < stamps; k++) {
+    const next = {};
+    for (const ego of ["ego", "opp"]) {
+      const res = await api(daemon.base, "POST", `/races/${id}/plan`,
+                            { stamp: +(k * 0.1).toFixed(1), states, ego });
+      assert.equal(res.ego, ego);
+      next[ego] = res.plans[ego].states[1];
+      last = { ...last, [ego]: res };
+    }
+    if (k === stamps - 1) break;
+    states = next;
+  }
+  await waitFor((n) => Number(document.querySelector("#solve-plot").dataset.points) === n, 2 * stamps);
+  const v = await view(page);
+  assert.match(v.mode, /driven from outside/);
+  for (const agent of ["ego", "opp"]) {
+    assert.ok(Math.hypot(v.agents[agent][0] - states[agent][0], v.agents[agent][1] - states[agent][1]) < 1e-3,
+              `${agent} is drawn where the last request put it`);
+    const row = v.rows.find((r) => r.id === agent);
+    assert.ok(Math.abs(row.progress - last.ego.progress[agent].s) < 0.06, `${agent}'s progress is the daemon's`);
+    assert.equal(v.trails[agent], stamps, `${agent}'s trail has one point per stamp`);
+  }
+  assert.ok(v.rows[0].progress >= v.rows[1].progress);
+  assert.ok(v.plans.includes("ego") && v.plans.includes("opp"), "both horizons are drawn");
+  await screenshot(page, "05-external-plans");
+
+  await page.reload();
+  await waitFor((x) => document.querySelector("#race-title").textContent.includes(x), id);
+  await waitFor((n) => Number(document.querySelector("#solve-plot").dataset.points) === n, 2 * stamps);
+  const again = await view(page);
+  assert.deepEqual(again.agents, v.agents, "the reload rebuilt the same picture from the log");
+  noProblems();
+});
+
+test("a finished race replays from its log with the time slider", async () => {
+  assert.ok(ovalRace, "the finished race of the form test");
+  await page.selectOption("#race-select", ovalRace);
+  await waitFor((x) => document.querySelector("#race-title").textContent.includes(x), ovalRace);
+  await page.click("#btn-replay");
+  await page.waitForSelector("#replay-controls:not([hidden])");
+  const max = Number(await page.getAttribute("#slider", "max"));
+  const end = await view(page);
+  assert.ok(max > 50, `the replay has ${max + 1} frames`);
+  const mid = Math.floor(max / 2);
+  await page.$eval("#slider", (s, v) => { s.value = String(v); s.dispatchEvent(new Event("input")); }, mid);
+  await waitFor((k) => document.querySelector("#mode-line").textContent.includes(`frame ${k} /`), mid);
+  const v = await view(page);
+  // Frame k > 0 is the snapshot that sim_step k - 1 led to.
+  const log = await api(daemon.base, "GET", `/races/${ovalRace}/log`);
+  const steps = log.filter((r) => r.kind === "sim_step");
+  const firstRun = steps.findLastIndex((r) => r.step === 0);
+  const record = steps.slice(firstRun).find((r) => r.step === mid - 1);
+  for (const [agent, x] of Object.entries(record.next.states)) {
+    assert.ok(Math.hypot(v.agents[agent][0] - x[0], v.agents[agent][1] - x[1]) < 1e-3,
+              `${agent} is where the log has it at frame ${mid}`);
+  }
+  assert.ok(Math.abs(v.time - record.next.time) < 0.051, `time ${v.time} is the log's ${record.next.time}`);
+  assert.ok(v.points < end.points && v.points > 0, "the plot shows the solves up to the slider");
+  await screenshot(page, "06-replay-middle");
+  await page.click("#btn-play");
+  await waitFor((k) => Number(document.querySelector("#slider").value) > k + 5, mid);
+  await page.click("#btn-play");
+  noProblems();
+});
+
+test("export the race as SVG and JSON", async () => {
+  const [svgDownload] = await Promise.all([page.waitForEvent("download"), page.click("#btn-export-svg")]);
+  const svgPath = path.join(ARTIFACTS, "export.svg");
+  await svgDownload.saveAs(svgPath);
+  const svg = fs.readFileSync(svgPath, "utf8");
+  assert.match(svg, /^<\?xml/);
+  assert.match(svg, /<svg[^>]*xmlns="http:\/\/www.w3.org\/2000\/svg"/);
+  for (const agent of ["car1", "car2", "car3"]) assert.ok(svg.includes(agent), `the SVG names ${agent}`);
+
+  const [jsonDownload] = await Promise.all([page.waitForEvent("download"), page.click("#btn-export-json")]);
+  const jsonPath = path.join(ARTIFACTS, "export.json");
+  await jsonDownload.saveAs(jsonPath);
+  const doc = JSON.parse(fs.readFileSync(jsonPath, "utf8"));
+  assert.equal(doc.schema, "rapid.dashboard/1");
+  assert.equal(doc.race_id, ovalRace);
+  assert.equal(doc.definition.agents.length, 3);
+  assert.ok(doc.frames.length > 50);
+  assert.ok(doc.result && Array.isArray(doc.result.order), "the simulation's result is included");
+
+  // The exported file on its own, as a reader would open it.
+  const viewer = await browser.context.newPage();
+  await viewer.goto(`file://${svgPath}`);
+  await viewer.screenshot({ path: path.join(ARTIFACTS, "07-export-svg.png") });
+  await viewer.close();
+  noProblems();
+});
+
+test("the page says so when the daemon is unreachable", async () => {
+  await page.click("#btn-live");
+  browser.allowNetworkErrors(true);
+  await daemon.stop();
+  await page.waitForSelector("#error:not([hidden])", { timeout: 15000 });
+  assert.match(await page.textContent("#error-text"), /unreachable/i);
+  assert.equal(await page.textContent("#conn"), "daemon unreachable");
+  await screenshot(page, "08-daemon-unreachable");
+  noProblems();
+});
