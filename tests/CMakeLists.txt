@@ -39,3 +39,25 @@ add_test(NAME test_store COMMAND test_store)
 # Micro-benchmark of the store's hot path (not a test): prints JSON.
 add_executable(bench_store bench/bench_store.cpp)
 target_link_libraries(bench_store PRIVATE rapid::store)
+
+# Benchmark of the daemon as a client sees it (not a test): starts `rapid serve`, prints JSON
+# (docs/bench_server.md). Boost's imported target is local to server/: found again here.
+find_package(Boost 1.74 REQUIRED)
+add_executable(bench_server bench/bench_server.cpp)
+target_link_libraries(bench_server PRIVATE Boost::boost nlohmann_json::nlohmann_json
+                                           Threads::Threads)
+target_compile_definitions(bench_server PRIVATE RAPID_CLI="$<TARGET_FILE:rapid>")
+add_dependencies(bench_server rapid)
+
+# The daemon's JSON mapping and worker framing (its internals, hence server/src).
+add_executable(test_server_json unit/test_server_json.cpp)
+target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server rapid::solver
+                                               doctest::doctest nlohmann_json::nlohmann_json)
+target_include_directories(test_server_json PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
+add_test(NAME test_server_json COMMAND test_server_json)
+
+# Integration tests: the real daemon on loopback, driven with curl and the Python client
+# (tests/integration/run.sh; Debian's python3 for python3-websocket).
+add_test(NAME integration COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/integration/run.sh)
+set_tests_properties(integration PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>"
+                                            TIMEOUT 900)

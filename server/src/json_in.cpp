@@ -66,16 +66,16 @@ Expected<Json> parse_json_body(std::string_view text) {
     return api_error(400, "malformed_json",
                      "JSON nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
   }
-  Json doc = Json::parse(text.begin(), text.end(), nullptr, /*allow_exceptions=*/false);
-  if (doc.is_discarded()) {
-    // Find the error's position with the throwing parser for the message only.
-    std::string message = "the body is not valid JSON";
-    try {
-      (void)Json::parse(text.begin(), text.end());
-    } catch (const Json::parse_error& e) {
-      message += std::string(": ") + e.what();
-    }
-    return api_error(400, "malformed_json", message);
+  // nlohmann throws out_of_range for numbers that overflow a double even when asked not to
+  // throw, so both kinds of failure are caught here.
+  Json doc;
+  try {
+    doc = Json::parse(text.begin(), text.end());
+  } catch (const Json::out_of_range& e) {
+    return api_error(400, "not_finite",
+                     std::string("a number is too large for a double: ") + e.what());
+  } catch (const Json::exception& e) {
+    return api_error(400, "malformed_json", std::string("the body is not valid JSON: ") + e.what());
   }
   if (auto p = non_finite_path(doc, "")) {
     return api_error(400, "not_finite", "a number is not finite (or too large for a double)", *p);

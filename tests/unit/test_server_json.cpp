@@ -1,0 +1,187 @@
+// The daemon's JSON mapping: strict reading (every malformed input is an error naming its field,
+// never a crash or a silently wrong value) and the race definition round trip.
+#include <doctest/doctest.h>
+
+#include "config.hpp"
+#include "frame.hpp"
+#include "json_in.hpp"
+#include "race_json.hpp"
+#include "rapid/solver/builtin_tracks.hpp"
+
+#include <sys/socket.h>
+#include <unistd.h>
+
+using namespace rapid::server;
+
+namespace {
+
+std::shared_ptr<const rapid::solver::Track> hairpin() {
+  static auto t = std::make_shared<const rapid::solver::Track>(
+      rapid::solver::builtin_track("hairpin").value());
+  return t;
+}
+
+TrackLookup lookup() {
+  return [](const std::string& n) { return n == "hairpin" ? hairpin() : nullptr; };
+}
+
+Expected<RaceDef> race(const std::string& text) {
+  auto body = parse_json_body(text);
+  REQUIRE(body.ok());
+  return parse_race_def(*body, Limits{}, lookup());
+}
+
+void expect_error(const Expected<RaceDef>& r, int status, const std::string& code,
+                  const std::string& field) {
+  REQUIRE_FALSE(r.ok());
+  CHECK(r.error().status == status);
+  CHECK(r.error().code == code);
+  CHECK(r.error().field == field);
+}
+
+const char* kTwo = R"({"track": "hairpin", "agents": [
+  {"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
+  {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})";
+
+}  // namespace
+
+TEST_CASE("bodies: malformed, too deep, non-finite") {
+  CHECK(parse_json_body("{").error().code == "malformed_json");
+  CHECK(parse_json_body("NaN").error().code == "malformed_json");
+  CHECK(parse_json_body(std::string(40, '[') + std::string(40, ']')).error().code ==
+        "malformed_json");
+  CHECK(parse_json_body(std::string(30, '[') + std::string(30, ']')).ok());
+  // Brackets inside strings do not count as depth.
+  CHECK(parse_json_body("{\"a\": \"" + std::string(100, '[') + "\"}").ok());
+  auto big = parse_json_body(R"({"x": [1, 1e400]})");
+  REQUIRE_FALSE(big.ok());
+  CHECK(big.error().code == "not_finite");
+  CHECK(parse_json_body(R"({"x": -1e400})").error().code == "not_finite");
+}
+
+TEST_CASE("race definitions: defaults filled, round trip exact") {
+  auto r = race(kTwo);
+  if (!r.ok()) FAIL(r.error().code << " " << r.error().field << " " << r.error().message);
+  CHECK(r->agents.size() == 2);
+  CHECK(r->agents[1].planner == rapid::solver::PlannerKind::reactive);
+  CHECK(r->agents[0].spec.limits.v_max == 2.4);
+  CHECK(r->options.horizon == rapid::solver::PlannerOptions{}.horizon);
+  const Json j = race_def_json(*r);
+  auto again = parse_race_def(j, Limits{}, lookup());
+  REQUIRE(again.ok());
+  CHECK(race_def_json(*again) == j);
+}
+
+TEST_CASE("race definitions: every error names its field") {
+  expect_error(race(R"({"agents": []})"), 400, "missing_field", "track");
+  expect_error(race(R"({"track": "nope", "agents": [{"id": "a", "model": "dubins"}]})"), 404,
+               "not_found", "track");
+  expect_error(race(R"({"track": "../x", "agents": [{"id": "a", "model": "dubins"}]})"), 400,
+               "invalid_name", "track");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}], "x": 1})"),
+               400, "unknown_field", "x");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "car"}]})"), 422,
+               "out_of_range", "agents[0].model");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins", "v_max": "2"}]})"),
+               400, "invalid_type", "agents[0].v_max");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"},
+                                                      {"id": "a", "model": "dubins"}]})"),
+               400, "duplicate_agent", "agents[1].id");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"horizon": 0}})"),
+               422, "out_of_range", "planner.horizon");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"horizon": 1000000}})"),
+               422, "out_of_range", "planner.horizon");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"horizon": 2.5}})"),
+               400, "invalid_type", "planner.horizon");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins",
+                        "initial_state": [0, 0, 1]}]})"),
+               400, "wrong_size", "agents[0].initial_state");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins", "v_max": -1}]})"),
+               422, "out_of_range", "agents[0].v_max");
+  std::string many = R"({"track": "hairpin", "agents": [)";
+  for (int k = 0; k < 11; ++k) {
+    many += (k ? "," : "") + std::string(R"({"id": "a)") + std::to_string(k) +
+            R"(", "model": "dubins"})";
+  }
+  expect_error(race(many + "]}"), 422, "out_of_range", "agents");
+}
+
+TEST_CASE("plan requests: sizes, ids, plausibility; the worker form round-trips") {
+  auto def = race(kTwo);
+  REQUIRE(def.ok());
+  auto plan = [&](const std::string& text) {
+    auto body = parse_json_body(text);
+    REQUIRE(body.ok());
+    return parse_plan_request(*body, *def, *hairpin(), Limits{});
+  };
+  auto ok = plan(R"({"stamp": 1.5, "states": {"ego": [0, -0.4, 1, 0], "opp": [-1.2, 0.35, 1, 0]},
+                     "ego": "opp", "deadline_ms": 20})");
+  REQUIRE(ok.ok());
+  CHECK(ok->ego == 1);
+  CHECK(ok->request.deadline_ms == doctest::Approx(20));
+  const PlanCall back = plan_call_from_json(plan_call_json(*ok), 2);
+  CHECK(back.ego == 1);
+  CHECK(back.request.stamp == 1.5);
+  CHECK(*back.request.states[0] == *ok->request.states[0]);
+  // One agent left out: it is not in the race any more.
+  auto one = plan(R"({"states": {"ego": [0, -0.4, 1, 0]}})");
+  REQUIRE(one.ok());
+  CHECK_FALSE(one->request.states[1].has_value());
+
+  auto err = [&](const std::string& text, const std::string& code, const std::string& field) {
+    auto r = plan(text);
+    REQUIRE_FALSE(r.ok());
+    CHECK(r.error().code == code);
+    CHECK(r.error().field == field);
+  };
+  err(R"({"states": {"ego": [0, 0, 1]}})", "wrong_size", "states.ego");
+  err(R"({"states": {"ego": [0, 0, 1, "x"]}})", "invalid_type", "states.ego[3]");
+  err(R"({"states": {"who": [0, 0, 1, 0]}})", "unknown_agent", "states.who");
+  err(R"({"states": {"opp": [0, 0, 1, 0]}})", "missing_field", "states.ego");
+  err(R"({"states": {"ego": [0, 0, 1, 0]}, "ego": "zz"})", "unknown_agent", "ego");
+  err(R"({"states": {"ego": [1000, 0, 1, 0]}})", "implausible_state", "states.ego");
+  err(R"({"states": {"ego": [0, 0, 100, 0]}})", "implausible_state", "states.ego[2]");
+  err(R"({"states": {"ego": [0, 0, 1, 0]}, "certify": 1})", "invalid_type", "certify");
+  err(R"({"states": [[0, 0, 1, 0]]})", "invalid_type", "states");
+  err(R"({"states": {"ego": [0, 0, 1, 0]}, "deadline_ms": -1})", "out_of_range", "deadline_ms");
+}
+
+TEST_CASE("config files: fields, limits, unknown keys, no token in files") {
+  ServerConfig c;
+  REQUIRE(read_config_json(R"({"listen": "0.0.0.0:9000", "limits": {"max_agents": 4}})", &c).ok());
+  CHECK(c.listen == "0.0.0.0:9000");
+  CHECK(c.limits.max_agents == 4);
+  CHECK(read_config_json(R"({"limits": {"max_agnets": 4}})", &c).error().field ==
+        "limits.max_agnets");
+  CHECK(read_config_json(R"({"token": "x"})", &c).error().field == "token");
+  CHECK(read_config_json(R"({"limits": {"min_dt": 2, "max_dt": 1}})", &c).error().code ==
+        "out_of_range");
+}
+
+TEST_CASE("identifiers") {
+  CHECK(is_plain_identifier("hairpin_2-b"));
+  CHECK_FALSE(is_plain_identifier(""));
+  CHECK_FALSE(is_plain_identifier("a/b"));
+  CHECK_FALSE(is_plain_identifier(".."));
+  CHECK_FALSE(is_plain_identifier(std::string(65, 'a')));
+}
+
+TEST_CASE("worker frames: header and body survive, EOF is reported") {
+  int fds[2];
+  REQUIRE(::socketpair(AF_UNIX, SOCK_STREAM, 0, fds) == 0);
+  REQUIRE(write_frame(fds[0], R"({"id":1})", R"({"a":"x\ny"})"));
+  REQUIRE(write_frame(fds[0], R"({"id":2})"));
+  Frame f;
+  REQUIRE(read_frame(fds[1], &f));
+  CHECK(f.header == R"({"id":1})");
+  CHECK(f.body == R"({"a":"x\ny"})");
+  REQUIRE(read_frame(fds[1], &f));
+  CHECK(f.header == R"({"id":2})");
+  CHECK(f.body.empty());
+  ::close(fds[0]);
+  CHECK_FALSE(read_frame(fds[1], &f));
+  ::close(fds[1]);
+}
