@@ -7,6 +7,7 @@ daemon's stderr to a file whose tail goes into failure messages.
 """
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import shutil
@@ -83,6 +84,28 @@ class DaemonError(RuntimeError):
     pass
 
 
+_started: "List[Daemon]" = []
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the test process dies (Linux prctl), so a killed
+    test run leaves no daemon behind."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+@atexit.register
+def _stop_all() -> None:
+    for d in list(_started):
+        if d.proc is not None and d.proc.poll() is None:
+            d.proc.kill()
+            d.proc.wait()
+
+
 class Daemon:
     """One `rapid serve` process on 127.0.0.1:PORT with --state-dir DIR.
 
@@ -135,11 +158,14 @@ class Daemon:
         out = open(self.stdout_path, "wb")
         try:
             self.proc = subprocess.Popen(self.command(), stdout=out, stderr=err,
-                                         stdin=subprocess.DEVNULL, env=self.env)
+                                         stdin=subprocess.DEVNULL, env=self.env,
+                                         preexec_fn=_die_with_parent)
         finally:
             err.close()
             out.close()
         self.returncode = None
+        if self not in _started:
+            _started.append(self)
         self.wait_healthy(timeout)
         return self
 
