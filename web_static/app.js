@@ -404,8 +404,16 @@ function render() {
   $("mode-line").textContent = app.mode === "replay"
     ? `${driven}replay of the recorded log, frame ${k} / ${model.last}`
     : `${driven}${app.liveStatus ?? ""}`;
+  $("mode-line").dataset.mode = model.mode ?? "";
   if (app.mode === "replay") $("slider-time").textContent = `t = ${(f?.time ?? 0).toFixed(1)} s`;
 }
+
+// The plan statuses of docs/api.md, short enough for the board (the full one is the tooltip).
+const SHORT_STATUS = {
+  solved: "solved", solved_relaxed: "relaxed", fallback_iterate: "fb iterate",
+  fallback_shifted: "fb shifted", fallback_brake: "fb brake", error: "error",
+};
+const inc = (n, what) => `<span class="${n ? "nz" : ""}" title="${n} ${what}">${n}</span>`;
 
 function renderLeaderboard(model, k) {
   const rows = model.leaderboard(k);
@@ -415,25 +423,27 @@ function renderLeaderboard(model, k) {
       return `<tr data-agent="${esc(a.id)}"><td>${r.position}</td><td><span class="swatch" style="background:${a.color}"></span> ${esc(a.id)}</td><td colspan="6" class="small">no snapshot yet</td></tr>`;
     }
     const gap = r.position === 1 ? "leader"
-      : r.gapS !== null && r.gapS !== undefined ? `+${fmt(r.gapS, 2)} s${r.gapM ? ` · ${fmt(r.gapM, 1)} m` : ""}`
+      : r.gapS !== null && r.gapS !== undefined
+        ? `+${fmt(r.gapS, 2)} s${r.gapM ? `<div class="planner">${fmt(r.gapM, 1)} m</div>` : ""}`
         : r.gapM !== null ? `+${fmt(r.gapM, 1)} m` : "–";
     const fb = r.status && r.status !== "solved";
-    const plan = !r.status ? (r.finishTime !== undefined ? `<span class="tag fin">finished ${fmt(r.finishTime, 2)} s</span>` : "–")
-      : `<span class="tag${fb ? " fb" : ""}" title="${esc(r.reason)}">${esc(r.status)}</span>`;
-    const fin = r.finishTime !== undefined && r.status ? ` <span class="tag fin">fin ${fmt(r.finishTime, 2)} s</span>` : "";
+    // A finisher no longer plans: its finish time says more than its last plan.
+    const plan = r.finishTime !== undefined ? `<span class="tag fin">finished ${fmt(r.finishTime, 2)} s</span>`
+      : !r.status ? "–"
+        : `<span class="tag${fb ? " fb" : ""}" title="${esc(r.status)}${r.reason && r.reason !== "none" ? `: ${esc(r.reason)}` : ""}">${esc(SHORT_STATUS[r.status] ?? r.status)}</span>`;
     const alpha = r.alpha === null || r.alpha === undefined ? "–"
       : model.isAlphaActive(r.alpha) ? `<span class="tag alpha">${fmt(r.alpha, 2)}</span>` : fmt(r.alpha, 2);
     const cls = r.collidingNow ? "flash-coll" : r.offtrackNow ? "flash-off" : "";
     const c = r.counts;
     return `<tr data-agent="${esc(a.id)}" data-position="${r.position}" class="${cls}">
       <td>${r.position}</td>
-      <td><span class="swatch" style="background:${a.color}"></span> <b>${esc(a.id)}</b> <span class="planner">${esc(a.planner)} ${fmt(a.vMax, 1)}</span></td>
+      <td><span class="swatch" style="background:${a.color}"></span> <b>${esc(a.id)}</b><div class="planner">${esc(a.planner)} · ${fmt(a.vMax, 1)} m/s</div></td>
       <td class="num" data-progress>${fmt(r.s, 1)}</td>
       <td class="num">${gap}</td>
       <td class="num">${fmt(r.speed, 2)}</td>
       <td>${alpha}</td>
-      <td>${plan}${fin}</td>
-      <td class="num">${c.collisions} · ${c.offtrack} · ${c.fallbacks}</td></tr>`;
+      <td>${plan}</td>
+      <td class="num inc">${inc(c.collisions, "collisions")} ${inc(c.offtrack, "off-track steps")} ${inc(c.fallbacks, "fallbacks")}</td></tr>`;
   }).join("");
   const body = $("leaderboard");
   if (body.dataset.html !== html) { body.innerHTML = html; body.dataset.html = html; }
@@ -442,11 +452,16 @@ function renderLeaderboard(model, k) {
 function renderEvents(model, k) {
   const events = model.eventsUpTo(k);
   const list = $("events");
-  if (events.length === app.eventsShown && list.childElementCount) return;
+  // Redrawn when the model, the frame shown or the count changes; new ones flash once.
+  const key = `${model.raceId}/${model.runStartSeq}/${app.mode}/${events.length}/${model.eventVersion}`;
+  if (key === app.eventsKey) return;
+  const sameList = app.eventsKey?.startsWith(`${model.raceId}/${model.runStartSeq}/${app.mode}/`);
+  app.eventsKey = key;
+  if (!sameList || app.mode === "replay") app.eventsShown = events.length;
   const fresh = events.length - app.eventsShown;
   const shown = events.slice(-200).reverse();
   list.innerHTML = shown.map((e, i) =>
-    `<li data-kind="${e.kind}" class="${app.eventsShown && i < fresh ? "new" : ""}"><span class="t">${e.time.toFixed(1)} s</span><span class="kind">${e.kind}</span><span>${esc(e.text)}</span></li>`).join("") ||
+    `<li data-kind="${e.kind}" class="${i < fresh ? "new" : ""}"><span class="t">${e.time.toFixed(1)} s</span><span class="kind">${e.kind}</span><span>${esc(e.text)}</span></li>`).join("") ||
     `<li class="small">No collisions, off-track steps or fallbacks${model.frames.length ? " so far" : ""}.</li>`;
   app.eventsShown = events.length;
 }

@@ -31,6 +31,7 @@ export class RaceModel {
   clear() {
     this.frames = [];
     this.events = [];
+    this.eventVersion = 0;
     this.result = null;
     this.mode = null;  // "sim" or "plan"
     this.lastSeq = 0;
@@ -105,6 +106,9 @@ export class RaceModel {
       f0.step = m.step;
       f0.time = m.time;
       f0.states = { ...m.states };
+      // sim_step carries the events of the snapshot it led to, never those of the initial one
+      // (the result counts them): the same rule, applied here, keeps the board equal to it.
+      if (m.step === 0) this.judgeCollisions(f0);
     }
     const prevProgress = this.frames[this.last].progress;
     const f = this.startFrame("sim", m.seq);
@@ -180,7 +184,8 @@ export class RaceModel {
       f.counts[ego].plans += 1;
       if (res.fallback) {
         f.counts[ego].fallbacks += 1;
-        this.pushEvent("fallback", stamp, `${ego}: ${res.status} (${res.reason})`, [ego]);
+        const was = this.frames.length > 1 ? this.frames[this.last - 1].status[ego] : "solved";
+        if (was !== res.status) this.pushEvent("fallback", stamp, `${ego}: ${res.status} (${res.reason})`, [ego]);
       }
     }
     if (typeof res.solve_ms === "number") {
@@ -201,6 +206,10 @@ export class RaceModel {
       if (p.e > wl - a.radius || p.e < -(wr - a.radius)) off.push(id);
     }
     this.noteOfftrack(f, off);
+    this.judgeCollisions(f);
+  }
+
+  judgeCollisions(f) {
     const ids = Object.keys(f.states).filter((id) => this.byId.has(id));
     for (let i = 0; i < ids.length; i++) {
       for (let j = i + 1; j < ids.length; j++) {
@@ -229,6 +238,17 @@ export class RaceModel {
     f.collisions.push(c);
     if (f.counts[c.a]) f.counts[c.a].collisions += 1;
     if (f.counts[c.b]) f.counts[c.b].collisions += 1;
+    // A pair that stays in contact is one entry in the list, with the snapshots counted.
+    const before = this.frames.length > 1 ? this.frames[this.last - 1].collisions : [];
+    if (before.some((p) => p.a === c.a && p.b === c.b)) {
+      const e = this.events.findLast((x) => x.kind === "collision" && x.agents[0] === c.a && x.agents[1] === c.b);
+      if (e) {
+        e.repeat = (e.repeat || 1) + 1;
+        e.text = `collision ${c.a} / ${c.b} (${c.distance.toFixed(2)} m apart), ${e.repeat} snapshots in contact`;
+        this.eventVersion += 1;
+        return;
+      }
+    }
     this.pushEvent("collision", f.time,
                    `collision ${c.a} / ${c.b} (${c.distance.toFixed(2)} m apart)`, [c.a, c.b]);
   }
@@ -245,6 +265,7 @@ export class RaceModel {
   }
 
   pushEvent(kind, time, text, agents) {
+    this.eventVersion += 1;
     this.events.push({ kind, time, text, agents, frame: this.frames.length - 1 });
   }
 

@@ -135,11 +135,11 @@ export class TrackView {
   exportSvg(model, k, title) {
     const clone = this.svg.cloneNode(true);
     const [x0, y0, w, h] = this.viewBox;
-    const legendW = 7;
+    const legendW = 10;
     clone.setAttribute("xmlns", "http://www.w3.org/2000/svg");
     clone.setAttribute("viewBox", `${x0} ${y0 - 1.2} ${w + legendW} ${h + 1.2}`);
-    clone.setAttribute("width", String(Math.round((w + legendW) * 40)));
-    clone.setAttribute("height", String(Math.round((h + 1.2) * 40)));
+    clone.setAttribute("width", String(Math.round((w + legendW) * 30)));
+    clone.setAttribute("height", String(Math.round((h + 1.2) * 30)));
     clone.removeAttribute("class");
     clone.removeAttribute("style");
     for (const n of clone.querySelectorAll(".pulse")) n.removeAttribute("class");

@@ -73,9 +73,21 @@ async function view(page) {
   });
 }
 
+// Each test can run on its own (--test-name-pattern): load the page if no earlier test did.
+async function loaded() {
+  if (!page.url().startsWith(daemon.base)) await page.goto(`${daemon.base}/`);
+  await page.waitForSelector('#conn[data-state="ok"]');
+}
+
 const waitFor = (fn, arg, timeout = 30000) => page.waitForFunction(fn, arg, { timeout, polling: 100 });
 const waitStep = (n, timeout) => waitFor((k) => Number(document.querySelector("#sim-step").textContent) >= k, n, timeout);
 const waitState = (s, timeout) => waitFor((x) => document.querySelector("#sim-state").textContent === x, s, timeout);
+
+// Per agent [collisions, off-track steps, fallbacks]: as the board shows them, as the result has them.
+const incidents = (page) => page.$$eval("#leaderboard tr[data-agent]", (rows) => Object.fromEntries(rows.map((r) =>
+  [r.dataset.agent, [...r.querySelectorAll("td.inc span")].map((s) => Number(s.textContent))])));
+const boardCounts = (result) => Object.fromEntries(result.agents.map((a, i) =>
+  [a.id, [a.collisions, result.offtrack_steps[i], result.fallbacks[i]]]));
 
 let ovalRace = null;
 
@@ -158,6 +170,7 @@ test("a race made with the form runs to its finish; the board ends in the daemon
   const v = await view(page);
   assert.deepEqual(v.rows.map((r) => r.id), sim.result.order.map((i) => ids[i]),
                    "the board's order is the simulation's final order");
+  assert.deepEqual(await incidents(page), boardCounts(sim.result), "the board's incident counts are the result's");
   const finishedOnBoard = (await page.$$("#leaderboard .tag.fin")).length;
   assert.equal(finishedOnBoard, sim.result.finished.filter(Boolean).length, "every finisher is marked");
   assert.equal(v.points, sim.result.solve_ms.reduce((n, s) => n + s.count, 0),
@@ -215,6 +228,72 @@ test("a race driven from outside through POST /plan is watched live and after a 
   noProblems();
 });
 
+test("collisions, off-track steps and fallbacks are highlighted as they happen", async () => {
+  // Two agents side by side 0.25 m apart (d_min 0.3) and a third aimed off the track: every
+  // planner starts infeasible and brakes (fallback_brake), the pair collides, the third leaves.
+  const { race_id: id } = await api(daemon.base, "POST", "/races", {
+    track: "hairpin",
+    agents: [
+      { id: "a", model: "dubins", v_max: 2.5, planner: "reactive", initial_state: [1.0, 0.0, 2.0, 0.0] },
+      { id: "b", model: "dubins", v_max: 2.5, planner: "reactive", initial_state: [1.0, 0.25, 2.0, 0.0] },
+      { id: "c", model: "dubins", v_max: 2.5, planner: "rapid", initial_state: [1.0, -0.8, 2.5, -0.9] },
+    ],
+  });
+  await loaded();
+  await page.fill("#race-id", id);
+  await page.click("#btn-watch");
+  await waitFor((x) => document.querySelector("#race-title").textContent.includes(x), id);
+  // After each step the picture must show exactly what the step's log record says happened.
+  const seen = { collision: 0, offtrack: 0, fallback: 0 };
+  let log = [];
+  for (let k = 1; k <= 4; k++) {
+    await page.click("#btn-step");
+    await waitStep(k);
+    log = (await api(daemon.base, "GET", `/races/${id}/log`)).filter((r) => r.kind === "sim_step");
+    const r = log[log.length - 1];
+    const fallbacks = Object.values(r.status).filter((st) => st !== "solved").length;
+    await waitFor((n) => document.querySelectorAll("#track-view [data-fallback]").length === n, fallbacks, 5000);
+    assert.equal((await page.$$("#track-view .pulse")).length, r.next.collisions.length, `step ${k}: a ring per collision now`);
+    for (const c of r.next.collisions) assert.ok(await page.$(`#track-view [data-collision="${c.a}-${c.b}"]`));
+    const off = await page.$$eval("#track-view [data-offtrack]", (e) => e.map((x) => x.dataset.offtrack));
+    assert.deepEqual(off.sort(), [...r.next.offtrack].sort(), `step ${k}: off-track rings`);
+    seen.collision += r.next.collisions.length;
+    seen.offtrack += r.next.offtrack.length;
+    seen.fallback += fallbacks;
+    if (k === 1) await screenshot(page, "06-incidents");
+  }
+  for (const [k, n] of Object.entries(seen)) assert.ok(n > 0, `the scene made a ${k} (else this test tests nothing)`);
+  const kinds = await page.$$eval("#events li[data-kind]", (li) => li.map((x) => x.dataset.kind));
+  for (const k of ["collision", "offtrack", "fallback"]) assert.ok(kinds.includes(k), `a ${k} event is listed`);
+  const { result } = await api(daemon.base, "POST", `/races/${id}/simulate`, { action: "stop" });
+  await waitState("stopped");
+  assert.deepEqual(await incidents(page), boardCounts(result),
+                   "collisions, off-track steps and fallbacks on the board are the simulation's");
+  noProblems();
+});
+
+test("reads on a 1366 x 768 laptop screen: nothing is cut off", async () => {
+  await loaded();
+  await page.waitForSelector("#leaderboard tr[data-agent]");
+  await page.setViewportSize({ width: 1366, height: 768 });
+  await page.waitForTimeout(300);
+  const overflow = await page.evaluate(() => {
+    const out = [];
+    for (const sel of [".leaderboard", "#solve-plot", ".status-strip", ".agents-table"]) {
+      const e = document.querySelector(sel);
+      const box = e.getBoundingClientRect(), parent = e.parentElement.getBoundingClientRect();
+      if (box.right > parent.right + 1 || e.scrollWidth > e.clientWidth + 1) out.push(sel);
+    }
+    const svg = document.querySelector("#track-view").getBoundingClientRect();
+    if (svg.width < 450 || svg.height < 350) out.push(`track view ${svg.width}x${svg.height}`);
+    return out;
+  });
+  await screenshot(page, "07-laptop-1366x768");
+  assert.deepEqual(overflow, []);
+  await page.setViewportSize({ width: 1440, height: 900 });
+  noProblems();
+});
+
 test("a finished race replays from its log with the time slider", async () => {
   assert.ok(ovalRace, "the finished race of the form test");
   await page.selectOption("#race-select", ovalRace);
@@ -239,7 +318,7 @@ test("a finished race replays from its log with the time slider", async () => {
   }
   assert.ok(Math.abs(v.time - record.next.time) < 0.051, `time ${v.time} is the log's ${record.next.time}`);
   assert.ok(v.points < end.points && v.points > 0, "the plot shows the solves up to the slider");
-  await screenshot(page, "06-replay-middle");
+  await screenshot(page, "08-replay-middle");
   await page.click("#btn-play");
   await waitFor((k) => Number(document.querySelector("#slider").value) > k + 5, mid);
   await page.click("#btn-play");
@@ -268,7 +347,7 @@ test("export the race as SVG and JSON", async () => {
   // The exported file on its own, as a reader would open it.
   const viewer = await browser.context.newPage();
   await viewer.goto(`file://${svgPath}`);
-  await viewer.screenshot({ path: path.join(ARTIFACTS, "07-export-svg.png") });
+  await viewer.screenshot({ path: path.join(ARTIFACTS, "09-export-svg.png") });
   await viewer.close();
   noProblems();
 });
@@ -280,6 +359,6 @@ test("the page says so when the daemon is unreachable", async () => {
   await page.waitForSelector("#error:not([hidden])", { timeout: 15000 });
   assert.match(await page.textContent("#error-text"), /unreachable/i);
   assert.equal(await page.textContent("#conn"), "daemon unreachable");
-  await screenshot(page, "08-daemon-unreachable");
+  await screenshot(page, "10-daemon-unreachable");
   noProblems();
 });
