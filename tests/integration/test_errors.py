@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import threading
 import time
 import unittest
 from typing import Any, Dict, Optional, Sequence, Union
 
 from checks import HAIRPIN_GRID
-from harness import REPO, Daemon, DaemonTestCase, RapidClient, RapidError, curl, serve_help
+from harness import (REPO, Daemon, DaemonTestCase, RapidClient, RapidError, Track, curl,
+                     have_websocket, serve_help)
 
 DATA = os.path.join(REPO, "tests", "data")
 GOOD_AGENTS = [{"id": "a0", "model": "dubins", "v_max": 2.4},
@@ -363,10 +365,8 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
         agents = [{"id": f"a{k}", "model": "dubins"} for k in range(10)]
         race_id = self.client.create_race(track="oval", agents=agents,
                                           planner={"horizon": 40, "max_iterations": 3000})
-        states = {}
-        for k in range(10):
-            x = 25.0 - 1.2 * k
-            states[f"a{k}"] = [x, 0.35 if k % 2 else -0.35, 2.0, 0.0]
+        grid = Track(self.client.track("oval")).grid(10, speed=2.0)
+        states = {f"a{k}": grid[k] for k in range(10)}
         seen = []
         for attempt in range(6):
             worker = RapidClient(self.daemon.url)
@@ -514,7 +514,8 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
     def test_too_many_requests(self):
         agents = [{"id": f"a{k}", "model": "dubins"} for k in range(6)]
         race_id = self.client.create_race(track="oval", agents=agents, planner={"horizon": 30})
-        states = {f"a{k}": [20.0 - 1.2 * k, 0.35 if k % 2 else -0.35, 2.0, 0.0] for k in range(6)}
+        grid = Track(self.client.track("oval")).grid(6, speed=2.0)
+        states = {f"a{k}": grid[k] for k in range(6)}
         results = []
         lock = threading.Lock()
 
@@ -617,3 +618,83 @@ class TokenTest(ErrorAssertions, unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class SpecDetailTest(ErrorAssertions, DaemonTestCase):
+    """Boundaries of the documented rules: names, ids, the plausibility margins, deadlines."""
+
+    def test_race_ids_are_r_and_12_hex_digits(self):
+        self.client.create_race(track="hairpin", agents=GOOD_AGENTS)
+        ids = [r["race_id"] for r in self.client.races()]
+        bad = [i for i in ids if not re.fullmatch(r"r[0-9a-f]{12}", i)]
+        self.assertFalse(bad, f"race ids not r + 12 hex digits: {bad}")
+
+    def test_track_name_of_64_characters(self):
+        name = "A-z_0" + "x" * 59
+        self.assertEqual(len(name), 64)
+        self.assertEqual(self.client.upload_track(name, SQUARE_CSV, "csv"), {"name": name})
+        self.assertEqual(self.client.track(name)["name"], name)
+
+    def test_agent_id_must_be_a_plain_identifier(self):
+        for bad in ("a b", "x" * 65, "", "é"):
+            with self.subTest(id=bad):
+                body = {"track": "hairpin", "agents": [dict(GOOD_AGENTS[0], id=bad), GOOD_AGENTS[1]]}
+                status, _, payload = self.client.request_raw("POST", "/api/v1/races", json.dumps(body),
+                                                             "application/json")
+                self.assertIn(status, (400, 422), payload[:300])
+                self.assertEqual(json.loads(payload)["error"]["field"], "agents[0].id")
+
+    def test_state_margin_and_max_speed_boundaries(self):
+        race_id = self.client.create_race(track="hairpin", agents=GOOD_AGENTS)
+        limits = self.client.info()["limits"]
+        margin, vmax = float(limits["state_margin_m"]), float(limits["max_speed"])
+        xmin, ymin, xmax, ymax = self.client.track("hairpin")["bbox"]
+        path = f"/api/v1/races/{race_id}/plan"
+        other = HAIRPIN_GRID[1]
+        inside = [xmax + margin - 0.5, 0.0, 1.0, 0.0]
+        ans = self.client.plan(race_id, {"a0": inside, "a1": other})
+        self.assertTrue(ans["fallback"], ans["status"])
+        for name, state in (("beyond xmax", [xmax + margin + 0.5, 0.0, 1.0, 0.0]),
+                            ("below ymin", [5.0, ymin - margin - 0.5, 1.0, 0.0]),
+                            ("speed", [2.5, 0.35, vmax + 0.5, 0.0]),
+                            ("reverse speed", [2.5, 0.35, -(vmax + 0.5), 0.0])):
+            with self.subTest(name):
+                err = self.assertApiError(422, "implausible_state", "POST", path,
+                                          {"states": {"a0": state, "a1": other}})
+                self.assertTrue(err["field"].startswith("states.a0"), err)
+        ans = self.client.plan(race_id, {"a0": [2.5, 0.35, vmax - 0.5, 0.0], "a1": other})
+        self.assertIn("status", ans)
+
+    def test_deadline_override_gives_a_time_limit_fallback(self):
+        agents = [{"id": f"a{k}", "model": "dubins"} for k in range(6)]
+        race_id = self.client.create_race(track="oval", agents=agents, planner={"horizon": 20})
+        grid = Track(self.client.track("oval")).grid(6, speed=2.0)
+        states = {f"a{k}": grid[k] for k in range(6)}
+        ans = self.client.plan(race_id, states, deadline_ms=0.01)
+        self.assertTrue(ans["fallback"], ans["status"])
+        self.assertEqual(ans["reason"], "time_limit")
+        self.assertNotEqual(ans["status"], "solved")
+        self.assertEqual(len(ans["plans"]["a0"]["states"]), 21)
+
+    @unittest.skipUnless(have_websocket(), "no websocket module")
+    def test_websocket_plan_refused_while_simulating(self):
+        race_id = self.client.create_race(track="oval", agents=GOOD_AGENTS,
+                                          simulation={"max_steps": 20000})
+        with self.client.stream(race_id) as ws:
+            self.client.start(race_id, realtime=True)
+            try:
+                with self.assertRaises(RapidError) as ctx:
+                    ws.plan({"a0": [0, -0.35, 1, 0], "a1": [-1.2, 0.35, 1, 0]})
+                self.assertEqual(ctx.exception.code, "race_busy")
+            finally:
+                self.client.stop(race_id)
+
+    @unittest.skipUnless(have_websocket(), "no websocket module")
+    def test_websocket_unknown_field(self):
+        race_id = self.client.create_race(track="hairpin", agents=GOOD_AGENTS)
+        with self.client.stream(race_id) as ws:
+            ws.send({"type": "plan", "id": 4, "states": {"a0": HAIRPIN_GRID[0]}, "colour": 1})
+            msg = ws.recv(timeout=10)
+            self.assertEqual((msg["type"], msg.get("id")), ("error", 4), msg)
+            self.assertEqual(msg["error"]["code"], "unknown_field")
+            self.assertEqual(msg["error"]["field"], "colour")
