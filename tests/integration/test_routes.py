@@ -333,5 +333,19 @@ class RoutesTest(DaemonTestCase):
         self.assertIn(("GET", "/api/v1/races/{}/stream"), answered)
 
 
+class MediaTypeParametersTest(DaemonTestCase):
+    """Content-Type with parameters (charset) is the same media type."""
+
+    def test_charset_parameter(self):
+        csv = "".join(f"{0.5 * k},0.0,1.0,1.0\n" for k in range(40))
+        status, _, payload = self.client.request_raw(
+            "POST", "/api/v1/tracks", csv, "text/csv; charset=utf-8", {"name": "charset_csv"})
+        self.assertEqual(status, 201, payload[:300])
+        body = json.dumps({"track": "hairpin", "agents": AGENTS})
+        status, _, payload = self.client.request_raw("POST", "/api/v1/races", body,
+                                                     "application/json; charset=utf-8")
+        self.assertEqual(status, 201, payload[:300])
+
+
 if __name__ == "__main__":
     unittest.main()
