@@ -477,6 +477,58 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
         self.assertIn(ans["status"], ("solved_relaxed", "fallback_iterate", "fallback_shifted",
                                       "fallback_brake", "solved"))
 
+    # -- HTTP-level errors ----------------------------------------------------------------------
+
+    def raw(self, data: bytes, timeout: float = 10.0) -> bytes:
+        """Sends raw bytes on a new connection; returns everything read until the daemon closes
+        or ``timeout``."""
+        import socket
+
+        with socket.create_connection(("127.0.0.1", self.daemon.port), timeout=timeout) as s:
+            s.sendall(data)
+            chunks = []
+            try:
+                while True:
+                    b = s.recv(65536)
+                    if not b:
+                        break
+                    chunks.append(b)
+                    if b"\r\n\r\n" in b"".join(chunks):
+                        head, _, rest = b"".join(chunks).partition(b"\r\n\r\n")
+                        m = re.search(rb"(?i)content-length:\s*(\d+)", head)
+                        if m and len(rest) >= int(m.group(1)):
+                            break
+            except OSError:
+                pass
+        return b"".join(chunks)
+
+    def raw_error(self, data: bytes) -> "tuple[int, Dict[str, Any]]":
+        answer = self.raw(data)
+        self.assertTrue(answer.startswith(b"HTTP/1.1 "), answer[:200])
+        status = int(answer.split(b" ")[1])
+        body = answer.partition(b"\r\n\r\n")[2]
+        return status, json.loads(body)["error"]
+
+    def test_malformed_request(self):
+        for data in (b"GARBAGE\r\n\r\n", b"GET / HTTP/9.9\r\nHost: x\r\n\r\n",
+                     b"GET /healthz HTTP/1.1\r\nno colon here\r\n\r\n"):
+            with self.subTest(data=data):
+                status, err = self.raw_error(data)
+                self.assertEqual((status, err["code"]), (400, "malformed_request"), err)
+
+    def test_header_too_large(self):
+        data = (b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"y" * (17 * 1024) +
+                b"\r\n\r\n")
+        status, err = self.raw_error(data)
+        self.assertEqual((status, err["code"]), (431, "header_too_large"), err)
+        # 8 KiB of headers are fine.
+        answer = self.raw(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"y" * 8192 +
+                          b"\r\nConnection: close\r\n\r\n")
+        self.assertTrue(answer.startswith(b"HTTP/1.1 200"), answer[:200])
+
+    def test_upgrade_required_on_plain_get_of_the_stream(self):
+        self.assertApiError(426, "upgrade_required", "GET", f"/api/v1/races/{self.race_id}/stream")
+
     # -- after all of it ------------------------------------------------------------------------
 
     def test_zz_still_serves(self):
@@ -492,7 +544,8 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
 
     @classmethod
     def setUpClass(cls) -> None:
-        cls.daemon = Daemon(config={"limits": {"queue_per_race": 1, "max_connections": 8}})
+        cls.daemon = Daemon(config={"limits": {"queue_per_race": 1, "max_connections": 8,
+                                              "request_timeout_ms": 1000}})
         try:
             cls.daemon.start()
         except BaseException as exc:
@@ -510,6 +563,28 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
         limits = self.client.info()["limits"]
         self.assertEqual(limits["queue_per_race"], 1, limits)
         self.assertEqual(limits["max_connections"], 8, limits)
+
+    def test_request_timeout(self):
+        import socket
+
+        with socket.create_connection(("127.0.0.1", self.daemon.port), timeout=15) as s:
+            s.sendall(b"POST /api/v1/races HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                      b"Content-Length: 100\r\n\r\n{\"track\":")
+            t0 = time.monotonic()
+            data = b""
+            try:
+                while True:
+                    b = s.recv(65536)
+                    if not b:
+                        break
+                    data += b
+            except OSError:
+                pass
+            waited = time.monotonic() - t0
+        self.assertTrue(data.startswith(b"HTTP/1.1 408"), data[:300])
+        self.assertEqual(json.loads(data.partition(b"\r\n\r\n")[2])["error"]["code"], "request_timeout")
+        self.assertLess(waited, 10, "request_timeout_ms 1000 took more than 10 s")
+        self.assertEqual(self.client.health()["status"], "ok")
 
     def test_too_many_requests(self):
         agents = [{"id": f"a{k}", "model": "dubins"} for k in range(6)]
@@ -615,6 +690,32 @@ class TokenTest(ErrorAssertions, unittest.TestCase):
         self.authed.plan(race_id, {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]})
         self.authed.delete_race(race_id)
 
+    @unittest.skipUnless(have_websocket(), "no websocket module")
+    def test_websocket_plans_need_the_token_watching_does_not(self):
+        import websocket
+
+        race_id = self.authed.create_race(track="hairpin", agents=GOOD_AGENTS)
+        states = {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]}
+        with self.client.stream(race_id) as ws:
+            with self.assertRaises(RapidError) as ctx:
+                ws.plan(states)
+            self.assertEqual(ctx.exception.code, "unauthorized")
+            it = ws.watch(from_seq=0, timeout=10)
+            self.authed.plan(race_id, states, stamp=3.0)
+            msg = next(it)
+            self.assertEqual((msg["type"], msg["request"]["stamp"]), ("plan_served", 3.0))
+        with self.authed.stream(race_id) as ws:
+            self.assertEqual(ws.plan(states)["type"], "plan")
+        # Browsers: ?token= on the upgrade.
+        url = f"ws://127.0.0.1:{self.daemon.port}/api/v1/races/{race_id}/stream?token={self.TOKEN}"
+        conn = websocket.create_connection(url, timeout=30)
+        try:
+            conn.send(json.dumps({"type": "plan", "id": 1, "states": states}))
+            msg = json.loads(conn.recv())
+            self.assertEqual((msg["type"], msg["id"]), ("plan", 1), msg)
+        finally:
+            conn.close()
+
 
 if __name__ == "__main__":
     unittest.main()
@@ -626,8 +727,21 @@ class SpecDetailTest(ErrorAssertions, DaemonTestCase):
     def test_race_ids_are_r_and_12_hex_digits(self):
         self.client.create_race(track="hairpin", agents=GOOD_AGENTS)
         ids = [r["race_id"] for r in self.client.races()]
-        bad = [i for i in ids if not re.fullmatch(r"r[0-9a-f]{12}", i)]
+        bad = [i for i in ids if i != "demo" and not re.fullmatch(r"r[0-9a-f]{12}", i)]
         self.assertFalse(bad, f"race ids not r + 12 hex digits: {bad}")
+
+    def test_demo_race(self):
+        # A fresh state directory: the built-in demo race, RAPID 2.4 vs reactive 2.5 on hairpin.
+        races = {r["race_id"]: r for r in self.client.races()}
+        self.assertIn("demo", races)
+        d = self.client.race("demo")["definition"]
+        self.assertEqual(d["track"], "hairpin")
+        self.assertEqual([(a["planner"], a["v_max"]) for a in d["agents"]],
+                         [("rapid", 2.4), ("reactive", 2.5)])
+        with Daemon(args=["--demo", "off"]) as off:
+            c = off.client()
+            self.assertEqual(c.races(), [])
+            c.close()
 
     def test_track_name_of_64_characters(self):
         name = "A-z_0" + "x" * 59
@@ -641,7 +755,7 @@ class SpecDetailTest(ErrorAssertions, DaemonTestCase):
                 body = {"track": "hairpin", "agents": [dict(GOOD_AGENTS[0], id=bad), GOOD_AGENTS[1]]}
                 status, _, payload = self.client.request_raw("POST", "/api/v1/races", json.dumps(body),
                                                              "application/json")
-                self.assertIn(status, (400, 422), payload[:300])
+                self.assertEqual(status, 400, payload[:300])
                 self.assertEqual(json.loads(payload)["error"]["field"], "agents[0].id")
 
     def test_state_margin_and_max_speed_boundaries(self):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import threading
 import time
 import unittest
@@ -220,6 +221,81 @@ class PersistenceTest(unittest.TestCase):
         with self.assertRaises(RapidError) as ctx:
             c.race(race_id)
         self.assertEqual(ctx.exception.status, 404)
+
+
+class WorkerRestartTest(unittest.TestCase):
+    """docs/api.md, How it runs: a solver worker that dies is restarted and its races reopened
+    (planners cold; a running simulation is lost and reported as idle)."""
+
+    def test_killed_worker_is_restarted(self):
+        with Daemon(args=["--workers", "2"]) as d:
+            c = d.client()
+            try:
+                races = [c.create_race(track="hairpin", agents=[
+                    {"id": "a", "model": "dubins"}, {"id": "b", "model": "dubins"}]) for _ in range(2)]
+                states = {"a": HAIRPIN_GRID[0], "b": HAIRPIN_GRID[1]}
+                for r in races:
+                    c.plan(r, states)
+                workers = children(d.proc.pid)
+                self.assertEqual(len(workers), 2, f"worker processes: {workers}")
+                os.kill(workers[0], 9)
+                deadline = time.monotonic() + 30
+                while time.monotonic() < deadline:
+                    now = children(d.proc.pid)
+                    if len(now) == 2 and workers[0] not in now:
+                        break
+                    time.sleep(0.1)
+                self.assertNotIn(workers[0], children(d.proc.pid))
+                self.assertEqual(len(children(d.proc.pid)), 2, "the worker was not restarted")
+                # Every race plans again (a request racing the restart may fail once).
+                for r in races:
+                    for attempt in range(3):
+                        try:
+                            ans = c.plan(r, states)
+                            break
+                        except RapidError:
+                            time.sleep(0.5)
+                    else:
+                        self.fail(f"race {r} does not plan after its worker died\n{d.describe()}")
+                    self.assertEqual(len(ans["plans"]["a"]["states"]), 6)
+                m = re.search(r"(?m)^rapid_worker_restarts_total(?:\{[^}]*\})? (\d+)", c.metrics())
+                self.assertTrue(m and int(m.group(1)) >= 1, "rapid_worker_restarts_total")
+                self.assertEqual(c.health()["workers"], 2)
+                # A running simulation on a worker that dies is lost and reported as idle.
+                for r in races:
+                    c.start(r, realtime=True)
+                time.sleep(0.3)
+                victim = children(d.proc.pid)[0]
+                os.kill(victim, 9)
+                deadline = time.monotonic() + 30
+                sims = []
+                while time.monotonic() < deadline:
+                    sims = [c.simulation(r)["state"] for r in races]
+                    if "idle" in sims:
+                        break
+                    time.sleep(0.1)
+                self.assertIn("idle", sims, "no simulation reported idle after its worker died")
+                for r in races:
+                    try:
+                        c.stop(r)
+                    except RapidError:
+                        pass
+            finally:
+                c.close()
+
+
+def children(pid: int) -> List[int]:
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+                if int(fields[1]) == pid and fields[0] != "Z":
+                    out.append(int(entry))
+            except (OSError, IndexError, ValueError):
+                pass
+    return sorted(out)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,9 @@ AGENT_KEYS = {"index", "id", "planner", "model", "v_max", "radius", "initial_sta
 OPTION_KEYS = {"horizon", "dt", "d_min", "safety_margin", "alpha_active", "alpha_inactive",
                "active_threshold_m2", "deadline_ms", "max_iterations", "tolerance", "warm_start"}
 SIM_STATES = {"idle", "running", "paused", "finished", "stopped"}
+SIM_STEP_KEYS = {"seq", "kind", "step", "time", "states", "controls", "plans", "joint_plans",
+                 "status", "reason", "solve_ms", "iterations", "alpha", "next", "done"}
+NEXT_KEYS = {"time", "states", "progress", "offtrack", "collisions", "finished"}
 AGENTS = [{"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
           {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]
 
@@ -54,29 +57,34 @@ class SimulationTest(DaemonTestCase):
             self.assertIn(key, result["track"])
         self.assertEqual(result["collisions"], len(result["collision_events"]))
 
-    def check_sim_log(self, race_id: str) -> List[Dict[str, Any]]:
-        """sim_step records: consecutive steps, increasing seqs, and the states follow the
-        dynamics: states of record k + 1 = f(states of record k, controls applied) for every
-        agent still racing (the controls of record k if its states are the snapshot planned
-        from, as docs/race_log.md's log; or of record k + 1 if its states are the outcome)."""
-        records = [r for r in self.client.log(race_id) if r["kind"] == "sim_step"]
-        errors = {"snapshot": [], "outcome": []}
+    def check_sim_log(self, race_id: str, after_seq: int = 0) -> List[Dict[str, Any]]:
+        """sim_step records (docs/api.md): `states` is the snapshot at `time`, `controls` what
+        each agent applied from it, `next` the snapshot it led to. Consecutive steps, increasing
+        seqs; next.states = f(states, controls) for every agent that applied a control; a step's
+        next.states are the following step's states."""
+        records = [r for r in self.client.log(race_id, from_seq=after_seq + 1 if after_seq else None)
+                   if r["kind"] == "sim_step"]
+        for r in records:
+            missing = SIM_STEP_KEYS - set(r)
+            self.assertFalse(missing, f"sim_step record lacks {sorted(missing)}")
+            self.assertFalse(NEXT_KEYS - set(r["next"]), f"sim_step next lacks {NEXT_KEYS - set(r['next'])}")
+            self.assertAlmostEqual(r["time"], r["step"] * 0.1, places=9)
+            self.assertAlmostEqual(r["next"]["time"], (r["step"] + 1) * 0.1, places=9)
+            for agent_id, u in r["controls"].items():
+                if u is None:
+                    continue
+                want = f("dubins", r["states"][agent_id], u, 0.1)
+                got = r["next"]["states"][agent_id]
+                self.assertTrue(all(abs(x - y) < 1e-6 for x, y in zip(got, want)),
+                                f"step {r['step']} {agent_id}: next {got} != f(states, controls) = {want}")
+                own = r["plans"][agent_id]
+                self.assertTrue(all(abs(x - y) < 1e-9 for x, y in zip(own["controls"][0], u)) or
+                                r["status"][agent_id] != "solved",
+                                f"step {r['step']} {agent_id}: applied {u}, planned {own['controls'][0]}")
         for a, b in zip(records, records[1:]):
             self.assertEqual(b["step"], a["step"] + 1)
             self.assertGreater(b["seq"], a["seq"])
-            for convention, ctl in (("snapshot", a["controls"]), ("outcome", b["controls"])):
-                for agent_id, u in (ctl or {}).items():
-                    if u is None or agent_id not in b["states"] or agent_id not in a["states"]:
-                        continue
-                    if agent_id in a.get("finished", []) or agent_id in b.get("finished", []):
-                        continue  # held where it crossed
-                    want = f("dubins", a["states"][agent_id], u, 0.1)
-                    got = b["states"][agent_id]
-                    if not all(abs(x - y) < 1e-6 for x, y in zip(got, want)):
-                        errors[convention].append(f"step {a['step']} {agent_id}: {got} != {want}")
-        if len(records) > 1:
-            self.assertTrue(not errors["snapshot"] or not errors["outcome"],
-                            f"sim_step states do not follow the dynamics: {errors['snapshot'][:3]}")
+            self.assertEqual(a["next"]["states"], b["states"])
         return records
 
     def new_race(self, **sim: Any) -> str:
@@ -104,12 +112,16 @@ class SimulationTest(DaemonTestCase):
         self.assertEqual(summary["simulation"], "finished")
         records = self.check_sim_log(race_id)
         self.assertEqual(len(records), result["steps"])
-        kinds = [r["kind"] for r in self.client.log(race_id)]
-        with self.subTest("log kinds are plan, sim_step, sim_reset, sim_result"):
-            self.assertEqual(set(kinds) - {"plan", "sim_step", "sim_reset", "sim_result"}, set())
-        with self.subTest("the log ends with sim_result"):
-            self.assertIn("sim_result", kinds)
-            self.assertEqual(kinds[-1], "sim_result")
+        log = list(self.client.log(race_id))
+        kinds = [r["kind"] for r in log]
+        self.assertEqual(set(kinds) - {"plan", "sim_step", "sim_state", "sim_reset"}, set(), kinds)
+        # The last sim_state record carries the result, as GET /simulation does.
+        last_state = [r for r in log if r["kind"] == "sim_state"][-1]
+        self.assertEqual(last_state["state"], "finished")
+        self.assertEqual(last_state["result"], result)
+        self.assertEqual(kinds[-1], "sim_state")
+        self.assertTrue(records[-1]["done"])
+        self.assertFalse(any(r["done"] for r in records[:-1]))
         # Deterministic: a reset and a second run give the same race.
         sim2 = self.client.reset(race_id)
         self.assertSimState(sim2, "idle")
@@ -154,12 +166,16 @@ class SimulationTest(DaemonTestCase):
         sim = c.reset(race_id)
         self.assertSimState(sim, "idle")
         self.assertEqual(sim["step"], 0)
-        kinds = [r["kind"] for r in c.log(race_id)]
-        with self.subTest("reset clears the race's log"):
-            self.assertNotIn("sim_step", kinds, "reset must clear the race's log")
-        # From the initial states again: the first step equals a fresh race's first step.
+        # The log keeps what was recorded and gets a sim_reset record; the next steps start
+        # again from step 0 and the initial states, with cold solves (as a fresh race).
+        log = list(c.log(race_id))
+        kinds = [r["kind"] for r in log]
+        self.assertGreaterEqual(kinds.count("sim_step"), held + 1, "reset must not lose the log")
+        self.assertEqual(kinds.count("sim_reset"), 1, kinds)
+        reset_seq = [r["seq"] for r in log if r["kind"] == "sim_reset"][0]
         c.step(race_id)
-        first = [r for r in c.log(race_id) if r["kind"] == "sim_step"][-1]
+        first = self.check_sim_log(race_id, after_seq=reset_seq)[0]
+        self.assertEqual(first["step"], 0)
         other = self.new_race()
         c.step(other)
         fresh = [r for r in c.log(other) if r["kind"] == "sim_step"][0]
@@ -202,12 +218,9 @@ class SimulationTest(DaemonTestCase):
         self.assertEqual(r["seed"], 9)
         self.assertTrue(r["grid"]["explicit_states"])
         self.assertEqual(r["agents"][0]["initial_state"], [4.0, -0.3, 1.5, 0.0])
-        first = [x for x in self.client.log(race_id) if x["kind"] == "sim_step"][0]
-        x0 = [4.0, -0.3, 1.5, 0.0]
-        after = f("dubins", x0, first["controls"]["ego"], 0.1)
-        self.assertTrue(first["states"]["ego"] == x0 or
-                        all(abs(a - b) < 1e-6 for a, b in zip(first["states"]["ego"], after)),
-                        first["states"]["ego"])
+        first = self.check_sim_log(race_id)[0]
+        self.assertEqual(first["states"]["ego"], [4.0, -0.3, 1.5, 0.0])
+        self.assertEqual(first["states"]["opp"], [2.0, 0.3, 1.5, 0.0])
 
 
 if __name__ == "__main__":

@@ -78,6 +78,7 @@ class StreamTest(DaemonTestCase):
             ws.send({"type": "fly", "id": 3})
             msg = ws.recv(timeout=10)
             self.assertEqual(msg["type"], "error", msg)
+            self.assertEqual(msg["error"]["code"], "invalid_argument", msg)
             # Still answers plans.
             self.assertEqual(ws.plan(STATES)["type"], "plan")
 
@@ -97,7 +98,7 @@ class StreamTest(DaemonTestCase):
         def watcher() -> None:
             try:
                 with self.client.stream(race_id, timeout=60) as ws:
-                    it = ws.watch(from_seq=0, timeout=30)
+                    it = ws.watch(from_seq=1, timeout=30)
                     watching.set()
                     for msg in it:
                         seen.append(msg)
@@ -116,12 +117,12 @@ class StreamTest(DaemonTestCase):
         while len(seen) < 2 and time.monotonic() < deadline:
             time.sleep(0.02)
         n0 = len(seen)
-        with self.subTest("from 0 replays the whole log"):
-            replay = seen[:n0]
-            self.assertEqual([m["type"] for m in replay], ["plan_served", "plan_served"], replay)
-            for m, ans in zip(replay, early):
-                self.assertIn("seq", m)
-                self.assertTrue(same(m["response"], ans), diff(m["response"], ans))
+        replay = seen[:n0]
+        self.assertEqual([m["type"] for m in replay], ["plan_served", "plan_served"], replay)
+        for m, ans in zip(replay, early):
+            self.assertIn("seq", m)
+            self.assertIs(m.get("replay"), True, "replayed messages carry replay: true")
+            self.assertTrue(same(m["response"], ans), diff(m["response"], ans))
         # A plan from another HTTP client.
         other = RapidClient(self.daemon.url)
         try:
@@ -135,6 +136,7 @@ class StreamTest(DaemonTestCase):
         self.assertEqual(seen[n0]["type"], "plan_served")
         self.assertTrue(same(seen[n0]["response"], live), diff(seen[n0]["response"], live))
         self.assertEqual(seen[n0]["request"]["stamp"], 0.5)
+        self.assertNotIn("replay", seen[n0])
         if n0:
             self.assertGreater(seen[n0]["seq"], seen[n0 - 1]["seq"])
         # A simulation: sim_state changes and sim_step messages.
@@ -150,11 +152,14 @@ class StreamTest(DaemonTestCase):
         self.assertEqual([m["step"] for m in steps], list(range(steps[0]["step"], steps[0]["step"] + 30)))
         for m in steps:
             self.assertEqual(set(m["states"]), {"a0", "a1"})
-        with self.subTest("sim_step has the documented fields"):
-            keys = ("seq", "step", "time", "states", "controls", "plans", "status", "solve_ms",
-                    "alpha", "progress", "offtrack", "collisions", "finished")
-            missing = [k for k in keys if k not in steps[0]]
-            self.assertFalse(missing, f"sim_step lacks {missing}: has {sorted(steps[0])}")
+        keys = {"seq", "step", "time", "states", "controls", "plans", "joint_plans", "status",
+                "reason", "solve_ms", "iterations", "alpha", "next", "done"}
+        for m in steps:
+            self.assertFalse(keys - set(m), f"sim_step lacks {sorted(keys - set(m))}")
+            self.assertFalse({"time", "states", "progress", "offtrack", "collisions", "finished"}
+                             - set(m["next"]), sorted(m["next"]))
+        for m in states:
+            self.assertFalse({"seq", "state", "step", "time", "realtime"} - set(m), m)
         self.assertTrue(states, "no sim_state message")
         self.assertIn("running", [m.get("state") for m in states], states)
         self.assertEqual(states[-1].get("state"), "finished", states)
@@ -200,16 +205,36 @@ class StreamTest(DaemonTestCase):
         self.assertEqual(list(self.client.log(race_id, from_seq=log[-1]["seq"] + 1)), [])
         self.assertEqual([r["seq"] for r in self.client.log(race_id, from_seq=0)],
                          [r["seq"] for r in log])
-        for start in (log[0]["seq"], 0):
-            with self.subTest(watch_from=start), self.client.stream(race_id) as ws:
-                it = ws.watch(from_seq=start, timeout=5)
-                replay = [m for _, m in zip(range(3), it)]
-                self.assertEqual(len(replay), 3, f"watch from {start} replayed {len(replay)} of 3")
-                for rec, msg in zip(log, replay):
-                    self.assertEqual(rec["seq"], msg["seq"])
-                    self.assertTrue(same(rec["request"], msg["request"]),
-                                    diff(rec["request"], msg["request"]))
-                    self.assertTrue(same(rec["response"], msg["response"]))
+        with self.client.stream(race_id) as ws:
+            it = ws.watch(from_seq=log[0]["seq"], timeout=5)
+            replay = [m for _, m in zip(range(3), it)]
+        self.assertEqual(len(replay), 3, f"watch from {log[0]['seq']} replayed {len(replay)} of 3")
+        for rec, msg in zip(log, replay):
+            self.assertEqual(rec["seq"], msg["seq"])
+            self.assertTrue(msg.get("replay"))
+            self.assertTrue(same(rec["request"], msg["request"]), diff(rec["request"], msg["request"]))
+            self.assertTrue(same(rec["response"], msg["response"]))
+        # from 0 replays nothing: the next message is a live one.
+        with self.client.stream(race_id) as ws:
+            it = ws.watch(from_seq=0, timeout=3)
+            self.client.plan(race_id, STATES, stamp=7.0)
+            msg = next(it)
+            self.assertNotIn("replay", msg)
+            self.assertEqual(msg["request"]["stamp"], 7.0)
+
+    def test_watch_sees_sim_reset_and_replay_from_a_reset(self):
+        race_id = self.new_race()
+        self.client.step(race_id)
+        with self.client.stream(race_id) as ws:
+            it = ws.watch(from_seq=0, timeout=10)
+            self.client.reset(race_id)
+            got = []
+            for m in it:
+                got.append(m)
+                if m["type"] == "sim_reset":
+                    break
+            self.assertEqual(got[-1]["type"], "sim_reset", got)
+            self.assertIn("seq", got[-1])
 
 
 if __name__ == "__main__":
