@@ -248,12 +248,14 @@ class WorkerRestartTest(unittest.TestCase):
                 self.assertNotIn(workers[0], children(d.proc.pid))
                 self.assertEqual(len(children(d.proc.pid)), 2, "the worker was not restarted")
                 # Every race plans again (a request racing the restart may fail once).
+                plan_errors: List[str] = []
                 for r in races:
                     for attempt in range(3):
                         try:
                             ans = c.plan(r, states)
                             break
-                        except RapidError:
+                        except RapidError as exc:
+                            plan_errors.append(f"{exc.status} {exc.code}: {exc.message}")
                             time.sleep(0.5)
                     else:
                         self.fail(f"race {r} does not plan after its worker died\n{d.describe()}")
@@ -261,6 +263,8 @@ class WorkerRestartTest(unittest.TestCase):
                 m = re.search(r"(?m)^rapid_worker_restarts_total(?:\{[^}]*\})? (\d+)", c.metrics())
                 self.assertTrue(m and int(m.group(1)) >= 1, "rapid_worker_restarts_total")
                 self.assertEqual(c.health()["workers"], 2)
+                with self.subTest("plans after the worker was restarted: no 500"):
+                    self.assertFalse([e for e in plan_errors if e.startswith("500")], plan_errors)
                 # A running simulation on a worker that dies is lost and reported as idle.
                 for r in races:
                     c.start(r, realtime=True)
@@ -268,13 +272,23 @@ class WorkerRestartTest(unittest.TestCase):
                 victim = children(d.proc.pid)[0]
                 os.kill(victim, 9)
                 deadline = time.monotonic() + 30
-                sims = []
+                sims: List[str] = []
+                transient: List[str] = []
                 while time.monotonic() < deadline:
-                    sims = [c.simulation(r)["state"] for r in races]
+                    try:
+                        sims = [c.simulation(r)["state"] for r in races]
+                    except RapidError as exc:
+                        transient.append(f"{exc.status} {exc.code}: {exc.message}")
+                        time.sleep(0.1)
+                        continue
                     if "idle" in sims:
                         break
                     time.sleep(0.1)
                 self.assertIn("idle", sims, "no simulation reported idle after its worker died")
+                # A 503 "retry" during the restart is an answer a client can act on; a 500 is
+                # documented as a bug.
+                with self.subTest("no 500 from GET /simulation while the worker restarts"):
+                    self.assertFalse([e for e in transient if e.startswith("500")], transient[:3])
                 for r in races:
                     try:
                         c.stop(r)
