@@ -505,10 +505,12 @@ class RaceStream:
         return self.wait_answer(self.send_plan(states, ego, stamp, certify, deadline_ms, **extra))
 
     def watch(self, from_seq: Optional[int] = 0, timeout: Optional[float] = None) -> Iterator[JsonDict]:
-        """Enters watch mode (``{"type": "watch", "from": from_seq}``; None: no replay) and
-        iterates over the daemon's messages: ``plan_served``, ``sim_step``, ``sim_state``,
-        ``race_deleted``, ``error``. Ends when the daemon closes the connection or after
-        ``race_deleted``; ``timeout`` (seconds without a message) ends it too."""
+        """Enters watch mode (``{"type": "watch", "from": from_seq}``) and iterates over the
+        daemon's messages: ``plan_served``, ``sim_step``, ``sim_state``, ``sim_reset``,
+        ``race_deleted``, ``error``. ``from_seq`` >= 1 first replays the recorded log from that
+        seq (those messages carry ``"replay": true``; 1: the whole log); 0 (or None): live
+        events only. Ends when the daemon closes the connection or after ``race_deleted``;
+        ``timeout`` (seconds without a message) ends it too. Watching needs no token."""
         msg: Dict[str, Any] = {"type": "watch"}
         if from_seq is not None:
             msg["from"] = from_seq
