@@ -6,11 +6,12 @@ import json
 import math
 import os
 import re
+import time
 import unittest
 from typing import Any, Dict, List, Set, Tuple
 
 from checks import HAIRPIN_GRID
-from harness import REPO, DaemonTestCase, RapidError, curl
+from harness import REPO, DaemonTestCase, RapidError, curl, have_websocket
 
 DATA = os.path.join(REPO, "tests", "data")
 
@@ -345,6 +346,70 @@ class MediaTypeParametersTest(DaemonTestCase):
         status, _, payload = self.client.request_raw("POST", "/api/v1/races", body,
                                                      "application/json; charset=utf-8")
         self.assertEqual(status, 201, payload[:300])
+
+
+def metric_values(text: str) -> Dict[str, float]:
+    """Prometheus text -> {"name{labels}": value} (comments skipped)."""
+    out: Dict[str, float] = {}
+    for line in text.splitlines():
+        if line and not line.startswith("#"):
+            key, _, value = line.rpartition(" ")
+            out[key] = float(value)
+    return out
+
+
+def total(values: Dict[str, float], name: str) -> float:
+    return sum(v for k, v in values.items() if k == name or k.startswith(name + "{"))
+
+
+class MetricsValuesTest(DaemonTestCase):
+    """The metrics count what happened."""
+
+    def test_counts(self):
+        c = self.client
+        race_id = c.create_race(track="hairpin", agents=AGENTS)
+        before = metric_values(c.metrics())
+        states = {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]}
+        statuses = [c.plan(race_id, states, ego=e)["status"] for e in ("a0", "a1", "a0")]
+        with self.assertRaises(RapidError):
+            c.plan(race_id, {"a0": [0.0]})
+        after = metric_values(c.metrics())
+        self.assertEqual(total(after, "rapid_plan_status_total")
+                         - total(before, "rapid_plan_status_total"), 3)
+        for status in set(statuses):
+            key = f'rapid_plan_status_total{{status="{status}"}}'
+            self.assertEqual(after.get(key, 0) - before.get(key, 0), statuses.count(status), key)
+        self.assertEqual(after['rapid_plan_latency_seconds_count{planner="rapid"}']
+                         - before.get('rapid_plan_latency_seconds_count{planner="rapid"}', 0), 2)
+        self.assertEqual(after['rapid_plan_latency_seconds_count{planner="reactive"}']
+                         - before.get('rapid_plan_latency_seconds_count{planner="reactive"}', 0), 1)
+        self.assertGreaterEqual(after.get('rapid_http_requests_total{code="400"}', 0)
+                                - before.get('rapid_http_requests_total{code="400"}', 0), 1)
+        self.assertEqual(after["rapid_races"], c.health()["races"])
+        buckets = sorted((float(re.search(r'le="([^"]+)"', k).group(1).replace("+Inf", "inf")), v)
+                         for k, v in after.items()
+                         if k.startswith("rapid_solve_seconds_bucket") and 'planner="rapid"' in k)
+        self.assertTrue(buckets, "no rapid_solve_seconds buckets for rapid")
+        self.assertEqual([v for _, v in buckets], sorted(v for _, v in buckets), "cumulative buckets")
+        self.assertEqual(buckets[-1][0], float("inf"))
+        self.assertEqual(buckets[-1][1], after['rapid_solve_seconds_count{planner="rapid"}'])
+
+    @unittest.skipUnless(have_websocket(), "no websocket module")
+    def test_ws_connections_and_simulations_gauges(self):
+        c = self.client
+        race_id = c.create_race(track="oval", agents=AGENTS, simulation={"max_steps": 20000})
+        with c.stream(race_id):
+            time.sleep(0.2)
+            self.assertEqual(metric_values(c.metrics())["rapid_ws_connections"], 1)
+            c.start(race_id, realtime=True)
+            try:
+                self.assertEqual(metric_values(c.metrics())["rapid_simulations_running"], 1)
+            finally:
+                c.stop(race_id)
+        time.sleep(0.3)
+        values = metric_values(c.metrics())
+        self.assertEqual(values["rapid_ws_connections"], 0)
+        self.assertEqual(values["rapid_simulations_running"], 0)
 
 
 if __name__ == "__main__":
