@@ -15,8 +15,18 @@ export class ApiError extends Error {
 
 const BASE = "/api/v1";
 
+// The bearer token of a daemon that wants one (GET /api/v1/info says token_required); kept for
+// this tab only.
+let token = sessionStorage.getItem("rapid.token") || "";
+export function setToken(t) {
+  token = t;
+  if (t) sessionStorage.setItem("rapid.token", t); else sessionStorage.removeItem("rapid.token");
+}
+export function hasToken() { return token !== ""; }
+
 async function request(method, path, body, { text = false } = {}) {
   const init = { method, headers: {} };
+  if (token && method !== "GET") init.headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
     init.body = JSON.stringify(body);

@@ -1,6 +1,6 @@
 // The dashboard: wires the controls to the daemon's API and draws the race being watched (live
 // from the WebSocket) or replayed (from the recorded log, with a time slider).
-import { api, RaceWatcher, recordAsMessage } from "./api.js";
+import { api, hasToken, RaceWatcher, recordAsMessage, setToken } from "./api.js";
 import { agentColor } from "./colors.js";
 import { RaceModel, splitRuns } from "./race_model.js";
 import { SolvePlot } from "./solve_plot.js";
@@ -76,6 +76,11 @@ async function connect() {
     return;
   }
   fillForm();
+  // A daemon off loopback wants a bearer token on every change (creating, simulating).
+  $("token-form").hidden = !app.info.token_required;
+  if (app.info.token_required && !hasToken()) {
+    showError("This daemon wants a bearer token for changes: enter it at the top right (watching works without).");
+  }
   await refreshRaces();
   const wanted = new URLSearchParams(location.hash.slice(1)).get("race");
   const first = wanted || (app.races.some((r) => r.race_id === "demo") ? "demo" : app.races[0]?.race_id);
@@ -156,6 +161,12 @@ function renderAgentRows() {
     body.appendChild(tr);
   }
 }
+$("token-form").addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  setToken($("token").value.trim());
+  $("token").value = "";
+  clearError();
+});
 $("agent-count").addEventListener("input", renderAgentRows);
 $("model-select").addEventListener("change", renderAgentRows);
 
@@ -437,7 +448,7 @@ function renderLeaderboard(model, k) {
     const c = r.counts;
     return `<tr data-agent="${esc(a.id)}" data-position="${r.position}" class="${cls}">
       <td>${r.position}</td>
-      <td><span class="swatch" style="background:${a.color}"></span> <b>${esc(a.id)}</b><div class="planner">${esc(a.planner)} · ${fmt(a.vMax, 1)} m/s</div></td>
+      <td><span class="swatch" style="background:${a.color}"></span> <b>${esc(a.id)}</b><div class="planner" title="planner ${esc(a.planner)}, v_max ${fmt(a.vMax, 2)} m/s">${esc(a.planner)} · ${fmt(a.vMax, 1)}</div></td>
       <td class="num" data-progress>${fmt(r.s, 1)}</td>
       <td class="num">${gap}</td>
       <td class="num">${fmt(r.speed, 2)}</td>

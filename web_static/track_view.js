@@ -97,6 +97,7 @@ export class TrackView {
         }
       }
     }
+    const placed = [];  // label boxes [x0, y0, x1, y1] in SVG units, so labels do not overlap
     for (const a of model.agents) {
       const x = frame.states[a.id];
       if (!x) continue;
@@ -118,7 +119,8 @@ export class TrackView {
       const heading = a.model === "dubins" ? x[3] : (x[5] ?? 0);
       el("line", { x1: 0, y1: 0, x2: (r + 0.2) * Math.cos(heading), y2: -(r + 0.2) * Math.sin(heading),
                    stroke: "#111111", "stroke-width": 2, "vector-effect": "non-scaling-stroke" }, g);
-      const label = el("text", { x: r + 0.12, y: -(r + 0.12), "font-size": 0.5,
+      const [lx, ly] = labelSpot(placed, x[0], -x[1], r, a.id.length * 0.3, 0.5);
+      const label = el("text", { x: lx, y: ly, "font-size": 0.5,
                                  "font-family": "system-ui, sans-serif", "font-weight": 700,
                                  fill: a.color, stroke: "#FFFFFF", "stroke-width": 0.12,
                                  "paint-order": "stroke" }, g);
@@ -167,4 +169,21 @@ export class TrackView {
     }
     return `<?xml version="1.0" encoding="UTF-8"?>\n${new XMLSerializer().serializeToString(clone)}\n`;
   }
+}
+
+// The first of a few spots around an agent where its label overlaps no label placed before
+// (right-above, right-below, left-above, left-below, then further out); relative to the agent.
+function labelSpot(placed, cx, cy, r, w, h) {
+  const d = r + 0.12;
+  const spots = [[d, -d], [d, d + h * 0.8], [-d - w, -d], [-d - w, d + h * 0.8],
+                 [d, -d - h], [d, d + h * 1.8], [-d - w, -d - h], [-d - w, d + h * 1.8]];
+  for (const [dx, dy] of spots) {
+    const box = [cx + dx, cy + dy - h, cx + dx + w, cy + dy];
+    if (!placed.some((b) => box[0] < b[2] && b[0] < box[2] && box[1] < b[3] && b[1] < box[3])) {
+      placed.push(box);
+      return [dx, dy];
+    }
+  }
+  placed.push([cx + d, cy - d - h, cx + d + w, cy - d]);
+  return [d, -d];
 }

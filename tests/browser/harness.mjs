@@ -14,8 +14,11 @@ export const REPO = path.resolve(HERE, "..", "..");
 export const ARTIFACTS = path.join(HERE, "artifacts");
 
 export function rapidBinary() {
+  if (process.env.RAPID_BIN) {
+    if (!fs.existsSync(process.env.RAPID_BIN)) throw new Error(`RAPID_BIN=${process.env.RAPID_BIN} does not exist`);
+    return process.env.RAPID_BIN;
+  }
   const candidates = [
-    process.env.RAPID_BIN,
     path.join(REPO, "build-lead/apps/rapid/rapid"),
     path.join(REPO, "build/release/apps/rapid/rapid"),
   ].filter(Boolean);
@@ -69,6 +72,7 @@ export async function startDaemon() {
       const timer = setTimeout(() => child.kill("SIGKILL"), 5000);
       await exited;
       clearTimeout(timer);
+      fs.rmSync(stateDir, { recursive: true, force: true });
     },
   };
 }
