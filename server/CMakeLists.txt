@@ -8,6 +8,7 @@ add_library(rapid_server STATIC
   src/frame.cpp
   src/http_server.cpp
   src/json_in.cpp
+  src/log_context.cpp
   src/metrics.cpp
   src/openapi.cpp
   src/race_json.cpp

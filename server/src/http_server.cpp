@@ -11,6 +11,7 @@
 #include <condition_variable>
 #include <deque>
 
+#include "log_context.hpp"
 #include "metrics.hpp"
 #include "registry.hpp"
 
@@ -176,6 +177,7 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
     }
     Json id = doc->value("id", Json(nullptr));
     const std::string type = doc->value("type", "");
+    set_log_request_id(request_id_ + "/" + (id.is_null() ? "-" : id.dump()));
     if (type == "plan") {
       if (!may_plan_) {
         return reply_error(
@@ -376,15 +378,20 @@ struct HttpServer::Impl {
       }
       HttpRequest request;
       request.started = std::chrono::steady_clock::now();
-      request.request_id = request_id;
       auto& header = parser.get();
+      // A client's own X-Request-Id (a plain token) is kept, so its logs and ours line up.
+      request.request_id = request_id;
+      if (auto given = header["X-Request-Id"]; is_plain_identifier(given)) {
+        request.request_id = std::string(given);
+      }
+      set_log_request_id(request.request_id);
       if (auto len = parser.content_length(); len && *len > config.limits.max_body_bytes) {
         write_response(
             ioc, stream,
             error_response(api_error(413, "body_too_large",
                                      "bodies are limited to " +
                                          std::to_string(config.limits.max_body_bytes) + " bytes")),
-            false, request_id);
+            false, request.request_id);
         return;
       }
       if (beast::iequals(header[http::field::expect], "100-continue")) {
@@ -398,12 +405,12 @@ struct HttpServer::Impl {
         if (ec == http::error::body_limit) {
           write_response(ioc, stream,
                          error_response(api_error(413, "body_too_large", "the body is too large")),
-                         false, request_id);
+                         false, request.request_id);
         } else if (ec == beast::error::timeout) {
           write_response(ioc, stream,
                          error_response(api_error(408, "request_timeout",
                                                   "the request did not arrive in time")),
-                         false, request_id);
+                         false, request.request_id);
         }
         return;
       }
@@ -415,17 +422,17 @@ struct HttpServer::Impl {
       if (!split_target(req.target(), &request)) {
         write_response(ioc, stream,
                        error_response(api_error(400, "invalid_query", "malformed request target")),
-                       false, request_id);
+                       false, request.request_id);
         return;
       }
       if (websocket::is_upgrade(req)) {
         if (auto race = router->stream_race(request.path)) {
           serve_websocket(ioc, stream, std::move(req), *race, router->authorized(request),
-                          request_id);
+                          request.request_id);
         } else {
           write_response(ioc, stream,
                          error_response(api_error(404, "not_found", "no WebSocket route here")),
-                         false, request_id);
+                         false, request.request_id);
         }
         return;
       }
@@ -438,14 +445,15 @@ struct HttpServer::Impl {
           response.status == 200 &&
           (request.path.size() > 5 && request.path.rfind("/plan") == request.path.size() - 5);
       if (quiet || request.path == "/metrics" || request.path == "/healthz") {
-        spdlog::debug("[req {}] {} {} -> {} ({:.2f} ms)", request_id, request.method,
-                      std::string(req.target()), response.status, ms);
+        spdlog::debug("{} {} -> {} ({:.2f} ms)", request.method, std::string(req.target()),
+                      response.status, ms);
       } else {
-        spdlog::info("[req {}] {} {} -> {} ({:.2f} ms)", request_id, request.method,
-                     std::string(req.target()), response.status, ms);
+        spdlog::info("{} {} -> {} ({:.2f} ms)", request.method, std::string(req.target()),
+                     response.status, ms);
       }
       if (request.method == "HEAD") response.body.clear();
-      write_response(ioc, stream, response, keep_alive, request_id);
+      write_response(ioc, stream, response, keep_alive, request.request_id);
+      set_log_request_id("");
       if (!keep_alive) {
         beast::error_code ignored;
         stream.socket().shutdown(tcp::socket::shutdown_send, ignored);
@@ -469,7 +477,7 @@ struct HttpServer::Impl {
     ws.read_message_max(config.limits.max_body_bytes);
     beast::error_code ec = run_op(ioc, [&](auto handler) { ws.async_accept(req, handler); });
     if (ec) return;
-    spdlog::info("[req {}] WebSocket open on race {}", request_id, race);
+    spdlog::info("WebSocket open on race {}", race);
     metrics->ws_opened();
     auto session = std::make_shared<WsSession>(ioc, ws, race, may_plan, registry, request_id);
     const std::uint64_t closer =
@@ -478,7 +486,7 @@ struct HttpServer::Impl {
     session->run();
     remove_closer(closer);
     metrics->ws_closed();
-    spdlog::info("[req {}] WebSocket closed", request_id);
+    spdlog::info("WebSocket closed");
   }
 };
 

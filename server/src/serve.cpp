@@ -11,6 +11,7 @@
 
 #include "config.hpp"
 #include "http_server.hpp"
+#include "log_context.hpp"
 #include "metrics.hpp"
 #include "rapid/server/serve.hpp"
 #include "registry.hpp"
@@ -66,7 +67,7 @@ Json demo_race() {
 int serve(const ServeOptions& options) {
   auto logger = spdlog::stderr_color_mt("rapid");
   spdlog::set_default_logger(logger);
-  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+  install_log_pattern();
   spdlog::set_level(spdlog::level::from_str(options.log_level));
 
   ServerConfig config;
