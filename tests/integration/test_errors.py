@@ -701,6 +701,8 @@ class TokenTest(ErrorAssertions, unittest.TestCase):
                 ws.plan(states)
             self.assertEqual(ctx.exception.code, "unauthorized")
             it = ws.watch(from_seq=0, timeout=10)
+            with self.assertRaises(RapidError):  # answered in order: the watch is on
+                ws.plan(states)
             self.authed.plan(race_id, states, stamp=3.0)
             msg = next(it)
             self.assertEqual((msg["type"], msg["request"]["stamp"]), ("plan_served", 3.0))

@@ -18,6 +18,15 @@ AGENTS = [{"id": "a0", "model": "dubins", "v_max": 2.4, "initial_state": HAIRPIN
 STATES = {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]}
 
 
+def sync(ws: Any) -> None:
+    """Waits until the daemon has read everything sent on ``ws`` so far (a watch included): a
+    request on the same connection, answered in order (an error answer here)."""
+    try:
+        ws.wait_answer(ws.send_plan({}, ego="nobody", id=987654))
+    except RapidError:
+        pass
+
+
 @unittest.skipUnless(have_websocket(), "no websocket module (use /usr/bin/python3)")
 class StreamTest(DaemonTestCase):
 
@@ -217,6 +226,7 @@ class StreamTest(DaemonTestCase):
         # from 0 replays nothing: the next message is a live one.
         with self.client.stream(race_id) as ws:
             it = ws.watch(from_seq=0, timeout=3)
+            sync(ws)
             self.client.plan(race_id, STATES, stamp=7.0)
             msg = next(it)
             self.assertNotIn("replay", msg)
@@ -227,6 +237,7 @@ class StreamTest(DaemonTestCase):
         self.client.step(race_id)
         with self.client.stream(race_id) as ws:
             it = ws.watch(from_seq=0, timeout=10)
+            sync(ws)
             self.client.reset(race_id)
             got = []
             for m in it:
