@@ -121,7 +121,8 @@ function renderRaceList() {
     sel.innerHTML = html;
     sel.dataset.html = html;
   }
-  sel.value = app.races.some((r) => r.race_id === keep) ? keep : (app.raceId ?? "");
+  const ids = new Set(app.races.map((r) => r.race_id));
+  sel.value = ids.has(app.raceId) ? app.raceId : ids.has(keep) ? keep : "";
 }
 
 // ---- the new-race form ----
@@ -439,7 +440,7 @@ function renderLeaderboard(model, k) {
         : r.gapM !== null ? `+${fmt(r.gapM, 1)} m` : "–";
     const fb = r.status && r.status !== "solved";
     // A finisher no longer plans: its finish time says more than its last plan.
-    const plan = r.finishTime !== undefined ? `<span class="tag fin">finished ${fmt(r.finishTime, 2)} s</span>`
+    const plan = r.finishTime !== undefined ? `<span class="tag fin" title="finished at ${fmt(r.finishTime, 3)} s">fin ${fmt(r.finishTime, 2)} s</span>`
       : !r.status ? "–"
         : `<span class="tag${fb ? " fb" : ""}" title="${esc(r.status)}${r.reason && r.reason !== "none" ? `: ${esc(r.reason)}` : ""}">${esc(SHORT_STATUS[r.status] ?? r.status)}</span>`;
     const alpha = r.alpha === null || r.alpha === undefined ? "–"

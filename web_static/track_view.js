@@ -36,6 +36,7 @@ export class TrackView {
                             track.start.left[1] - track.finish.left[1]) < 1e-3;
     const lines = same ? [["start / finish", track.finish, HIGHLIGHT.finish]]
       : [["start", track.start, HIGHLIGHT.start], ["finish", track.finish, HIGHLIGHT.finish]];
+    this.trackLabels = [];  // boxes the agents' labels keep clear of
     for (const [label, line, color] of lines) {
       el("line", { x1: line.left[0], y1: -line.left[1], x2: line.right[0], y2: -line.right[1],
                    stroke: color, "stroke-width": 5, "vector-effect": "non-scaling-stroke",
@@ -44,7 +45,9 @@ export class TrackView {
       const [rx, ry] = line.right;
       // The label just beyond the left end, away from the track.
       const dx = lx - rx, dy = ly - ry, d = Math.hypot(dx, dy) || 1;
-      el("text", { x: lx + (dx / d) * 0.35, y: -(ly + (dy / d) * 0.35), "font-size": 0.55,
+      const tx = lx + (dx / d) * 0.35, ty = -(ly + (dy / d) * 0.35), tw = label.length * 0.33;
+      this.trackLabels.push([tx - tw / 2, ty - 0.3, tx + tw / 2, ty + 0.3]);
+      el("text", { x: tx, y: ty, "font-size": 0.55,
                    "font-family": "system-ui, sans-serif", "font-weight": 600, fill: color,
                    "text-anchor": "middle", "dominant-baseline": "middle" }, g).textContent = label;
     }
@@ -97,7 +100,7 @@ export class TrackView {
         }
       }
     }
-    const placed = [];  // label boxes [x0, y0, x1, y1] in SVG units, so labels do not overlap
+    const placed = [...this.trackLabels];  // label boxes [x0, y0, x1, y1] in SVG units, so labels do not overlap
     for (const a of model.agents) {
       const x = frame.states[a.id];
       if (!x) continue;

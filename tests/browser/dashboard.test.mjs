@@ -123,7 +123,10 @@ test("a live simulated race: agents move along the track, the plot gains points,
   assert.ok(b.rows[0].progress >= b.rows[1].progress, "the board is in race order");
   assert.deepEqual([...b.plans].sort(), ["rapid", "reactive"], "both planned horizons are drawn");
   assert.match(b.alpha, /alpha/);
+  await page.check("#show-predictions");
+  await page.waitForSelector('#track-view [data-prediction="rapid->reactive"]', { state: "attached" });
   await screenshot(page, "02-live");
+  await page.uncheck("#show-predictions");
 
   await page.click("#btn-pause");
   await waitState("paused");
@@ -272,12 +275,51 @@ test("collisions, off-track steps and fallbacks are highlighted as they happen",
   noProblems();
 });
 
+test("a quadrotor race is drawn from its planar position and yaw", async () => {
+  const { race_id: id } = await api(daemon.base, "POST", "/races", {
+    track: "oval",
+    agents: [{ id: "q1", model: "quadrotor", planner: "rapid" }, { id: "q2", model: "quadrotor", planner: "reactive" }],
+  });
+  await loaded();
+  await page.fill("#race-id", id);
+  await page.click("#btn-watch");
+  await waitFor((x) => document.querySelector("#race-title").textContent.includes(x), id);
+  for (let k = 1; k <= 5; k++) {
+    await page.click("#btn-step");
+    await waitStep(k);
+  }
+  const log = (await api(daemon.base, "GET", `/races/${id}/log`)).filter((r) => r.kind === "sim_step");
+  const last = log[log.length - 1].next.states;
+  const v = await view(page);
+  for (const q of ["q1", "q2"]) {
+    assert.ok(Math.hypot(v.agents[q][0] - last[q][0], v.agents[q][1] - last[q][1]) < 1e-3, `${q} is where the log has it`);
+    assert.equal(v.trails[q], 6);
+  }
+  assert.equal(v.points, 10);
+  await api(daemon.base, "POST", `/races/${id}/simulate`, { action: "stop" });
+  noProblems();
+});
+
 test("reads on a 1366 x 768 laptop screen: nothing is cut off", async () => {
   await loaded();
   await page.waitForSelector("#leaderboard tr[data-agent]");
   await page.setViewportSize({ width: 1366, height: 768 });
   await page.waitForTimeout(300);
-  const overflow = await page.evaluate(() => {
+  await screenshot(page, "07-laptop-1366x768");
+  assert.deepEqual(await cutOff(), []);
+  if (ovalRace) {  // the widest board: three finishers
+    await page.fill("#race-id", ovalRace);
+    await page.click("#btn-watch");
+    await waitFor(() => document.querySelectorAll("#leaderboard .tag.fin").length === 3);
+    await screenshot(page, "07-laptop-1366x768-finished");
+    assert.deepEqual(await cutOff(), []);
+  }
+  await page.setViewportSize({ width: 1440, height: 900 });
+  noProblems();
+});
+
+const cutOff = () =>
+  page.evaluate(() => {
     const out = [];
     for (const sel of [".leaderboard", "#solve-plot", ".status-strip", ".agents-table"]) {
       const e = document.querySelector(sel);
@@ -288,11 +330,6 @@ test("reads on a 1366 x 768 laptop screen: nothing is cut off", async () => {
     if (svg.width < 450 || svg.height < 350) out.push(`track view ${svg.width}x${svg.height}`);
     return out;
   });
-  await screenshot(page, "07-laptop-1366x768");
-  assert.deepEqual(overflow, []);
-  await page.setViewportSize({ width: 1440, height: 900 });
-  noProblems();
-});
 
 test("a finished race replays from its log with the time slider", async () => {
   assert.ok(ovalRace, "the finished race of the form test");
