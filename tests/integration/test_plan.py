@@ -80,6 +80,22 @@ class ClosedLoopTest(DaemonTestCase):
                           HAIRPIN_GRID[:3])
         self._check_loop(race, 40)
 
+    def test_quadrotors_oval_40_steps(self):
+        race_id = self.client.create_race(track="oval", agents=[
+            {"id": "q0", "model": "quadrotor", "planner": "rapid"},
+            {"id": "q1", "model": "quadrotor", "planner": "rapid", "v_max": 1.5}])
+        race = RaceInfo(self.client, race_id)
+        grid = race.track.grid(2)
+        states = {f"q{k}": [grid[k][0], grid[k][1], 1.0, 0.0, 0.0, grid[k][3]] for k in range(2)}
+        out = drive(self.client, race, states, 40)
+        bad = [p for _, _, p in out if p]
+        self.assertFalse(bad, bad[:3])
+        for _, ans, _ in out:
+            for plan in ans["plans"].values():
+                for u in plan["controls"]:
+                    # Racing is planar: vz and the angular rates are bounded to zero.
+                    self.assertTrue(all(abs(v) < 1e-6 for v in u[2:]), u)
+
     def test_ego_defaults_to_first_agent_and_absent_agent_leaves(self):
         race = self._race("hairpin", ["rapid", "rapid"], [2.4, 2.5], HAIRPIN_GRID[:2])
         ans = self.client.plan(race.race_id, {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]})

@@ -272,6 +272,11 @@ class RoutesTest(DaemonTestCase):
         status, headers, payload = self.client.request_raw("GET", "/")
         self.assertEqual(status, 200)
         self.assertIn("text/html", headers.get("content-type", ""))
+        status, headers, payload = self.client.request_raw("GET", "/app.js")
+        self.assertEqual(status, 200)
+        self.assertIn("javascript", headers.get("content-type", ""))
+        with open(os.path.join(REPO, "web_static", "app.js"), "rb") as f:
+            self.assertEqual(payload, f.read())
 
     # -- OpenAPI --------------------------------------------------------------------------------
 
