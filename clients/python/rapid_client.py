@@ -163,7 +163,13 @@ class RapidClient:
                 try:
                     if self._conn is None:
                         self._conn = self._new_connection()
-                    self._conn.request(method, target, body=data, headers=hdrs)
+                    try:
+                        self._conn.request(method, target, body=data, headers=hdrs)
+                    except (BrokenPipeError, ConnectionResetError):
+                        # The daemon may answer (413) and close before reading a large body:
+                        # its answer is still in the socket's buffer.
+                        if not data or len(data) < 65536:
+                            raise
                     resp = self._conn.getresponse()
                     payload = resp.read()
                 except (http.client.RemoteDisconnected, ConnectionResetError, BrokenPipeError,

@@ -422,6 +422,9 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
                 code, text, _ = curl(self.daemon, "POST", route, data_file=data, content_type=ctype)
                 self.assertEqual(code, 413, text[:300])
                 self.assertEqual(json.loads(text)["error"]["code"], "body_too_large")
+        with self.subTest("python client, 4 MiB"):
+            self.assertApiError(413, "body_too_large", "POST", "/api/v1/races",
+                                b'{"pad": "' + b"x" * (4 << 20) + b'"}', content_type="application/json")
         # Just under the limit is parsed (and is then a wrong field, not a 413).
         under = os.path.join(self.daemon.workdir, "under.json")
         with open(under, "w") as f:
