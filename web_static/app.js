@@ -371,6 +371,10 @@ $("btn-export-json").addEventListener("click", () => {
   if (!model) return;
   download(`rapid-${model.raceId}.json`, "application/json", JSON.stringify(model.toJSON(), null, 1));
 });
+$("follow").addEventListener("change", () => {
+  trackView.follow = $("follow").checked;
+  scheduleRender();
+});
 $("show-predictions").addEventListener("change", () => {
   trackView.showPredictions = $("show-predictions").checked;
   scheduleRender();

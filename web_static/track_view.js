@@ -9,6 +9,26 @@ export class TrackView {
   constructor(svg) {
     this.svg = svg;
     this.showPredictions = false;
+    this.follow = false;  // zoom to the pack instead of the whole track
+  }
+
+  // The whole track, or a window around the agents (at least 8 m, the track's aspect).
+  frameView(frame) {
+    let box = this.viewBox;
+    const xs = frame ? Object.values(frame.states) : [];
+    if (this.follow && xs.length) {
+      const px = xs.map((x) => x[0]), py = xs.map((x) => -x[1]);
+      const cx = (Math.min(...px) + Math.max(...px)) / 2, cy = (Math.min(...py) + Math.max(...py)) / 2;
+      const aspect = this.viewBox[2] / this.viewBox[3];
+      let w = Math.max(8, Math.max(...px) - Math.min(...px) + 5);
+      let h = Math.max(8 / aspect, Math.max(...py) - Math.min(...py) + 5);
+      if (w / h < aspect) w = h * aspect; else h = w / aspect;
+      box = [cx - w / 2, cy - h / 2, w, h];
+    }
+    // Agent labels keep about the same size on screen at every zoom.
+    this.labelSize = Math.min(0.6, Math.max(0.2, box[2] / 40));
+    const text = box.map((v) => v.toFixed(3)).join(" ");
+    if (this.svg.getAttribute("viewBox") !== text) this.svg.setAttribute("viewBox", text);
   }
 
   setTrack(track) {
@@ -62,6 +82,7 @@ export class TrackView {
     const L = this.layers;
     for (const g of Object.values(L)) clear(g);
     const frame = model.frames[k];
+    this.frameView(frame);
     for (const c of model.collisionsUpTo(k)) {
       const s = 0.22;
       el("path", { d: `M${c.x - s},${-c.y - s} L${c.x + s},${-c.y + s} M${c.x - s},${-c.y + s} L${c.x + s},${-c.y - s}`,
@@ -94,7 +115,7 @@ export class TrackView {
           const o = model.byId.get(other);
           if (!o || !traj.states) continue;
           el("polyline", { points: pts(traj.states.map((s) => [s[0], s[1]])), fill: "none",
-                           stroke: a.color, "stroke-width": 1.5, "stroke-dasharray": "1 3",
+                           stroke: a.color, "stroke-width": 2, "stroke-dasharray": "2 3", "stroke-opacity": 0.8,
                            "vector-effect": "non-scaling-stroke", "data-prediction": `${a.id}->${other}` },
              L.predictions);
         }
@@ -122,10 +143,11 @@ export class TrackView {
       const heading = a.model === "dubins" ? x[3] : (x[5] ?? 0);
       el("line", { x1: 0, y1: 0, x2: (r + 0.2) * Math.cos(heading), y2: -(r + 0.2) * Math.sin(heading),
                    stroke: "#111111", "stroke-width": 2, "vector-effect": "non-scaling-stroke" }, g);
-      const [lx, ly] = labelSpot(placed, x[0], -x[1], r, a.id.length * 0.3, 0.5);
-      const label = el("text", { x: lx, y: ly, "font-size": 0.5,
+      const fs = this.labelSize;
+      const [lx, ly] = labelSpot(placed, x[0], -x[1], r, a.id.length * 0.6 * fs, fs);
+      const label = el("text", { x: lx, y: ly, "font-size": fs,
                                  "font-family": "system-ui, sans-serif", "font-weight": 700,
-                                 fill: a.color, stroke: "#FFFFFF", "stroke-width": 0.12,
+                                 fill: a.color, stroke: "#FFFFFF", "stroke-width": fs * 0.24,
                                  "paint-order": "stroke" }, g);
       label.textContent = a.id;
     }
@@ -138,7 +160,13 @@ export class TrackView {
 
   // A standalone SVG file of what is drawn, with a legend and a title.
   exportSvg(model, k, title) {
+    // Always the whole track, whatever the page is zoomed to.
+    const follow = this.follow;
+    this.follow = false;
+    this.render(model, k);
     const clone = this.svg.cloneNode(true);
+    this.follow = follow;
+    this.render(model, k);
     const [x0, y0, w, h] = this.viewBox;
     const legendW = 10;
     clone.setAttribute("xmlns", "http://www.w3.org/2000/svg");

@@ -126,6 +126,10 @@ test("a live simulated race: agents move along the track, the plot gains points,
   await page.check("#show-predictions");
   await page.waitForSelector('#track-view [data-prediction="rapid->reactive"]', { state: "attached" });
   await screenshot(page, "02-live");
+  await page.check("#follow");
+  await waitFor(() => Number(document.querySelector("#track-view").getAttribute("viewBox").split(" ")[2]) < 12);
+  await screenshot(page, "02-live-follow");
+  await page.uncheck("#follow");
   await page.uncheck("#show-predictions");
 
   await page.click("#btn-pause");
