@@ -2,14 +2,13 @@
 // from the WebSocket) or replayed (from the recorded log, with a time slider).
 import { api, hasToken, RaceWatcher, recordAsMessage, setToken } from "./api.js";
 import { agentColor } from "./colors.js";
+import { esc, EventList, fmt, renderLeaderboard, renderLegend } from "./panels.js";
 import { RaceModel, splitRuns } from "./race_model.js";
 import { SolvePlot } from "./solve_plot.js";
 import { TrackGeometry } from "./track.js";
 import { TrackView } from "./track_view.js";
 
 const $ = (id) => document.getElementById(id);
-const esc = (s) => String(s).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
-const fmt = (v, digits = 2) => (typeof v === "number" && Number.isFinite(v) ? v.toFixed(digits) : "–");
 
 const app = {
   info: null,
@@ -24,11 +23,11 @@ const app = {
   replay: { model: null, runs: [], k: 0, playing: false, raf: 0 },
   connected: null,
   renderQueued: false,
-  eventsShown: 0,
 };
 
 const trackView = new TrackView($("track-view"));
 const plot = new SolvePlot($("solve-plot"));
+const eventList = new EventList($("events"));
 
 // ---- errors and the connection ----
 
@@ -206,13 +205,12 @@ async function watchRace(id) {
   app.race = race;
   app.model = new RaceModel(id, race, track);
   app.mode = "live";
-  app.eventsShown = 0;
   trackView.setTrack(track);
   history.replaceState(null, "", `#race=${encodeURIComponent(id)}`);
   $("race-title").textContent = `race ${id} · ${race.track}`;
   $("race-id").value = id;
   $("track-empty").hidden = true;
-  renderLegend(app.model);
+  renderLegend($("plot-legend"), app.model);
   const watcher = new RaceWatcher(id, {
     onMessage: (m) => { if (app.model?.raceId === id && app.model.apply(m)) scheduleRender(); },
     onStatus: (s) => {
@@ -294,7 +292,6 @@ function loadRun(i) {
   stopPlaying();
   app.replay.model = m;
   app.mode = "replay";
-  app.eventsShown = 0;
   const slider = $("slider");
   slider.max = String(Math.max(0, m.last));
   slider.value = slider.max;
@@ -302,11 +299,10 @@ function loadRun(i) {
   scheduleRender();
 }
 $("run-select").addEventListener("change", () => loadRun(Number($("run-select").value)));
-$("slider").addEventListener("input", () => { stopPlaying(); app.eventsShown = 0; scheduleRender(); });
+$("slider").addEventListener("input", () => { stopPlaying(); scheduleRender(); });
 $("btn-live").addEventListener("click", () => {
   stopPlaying();
   app.mode = "live";
-  app.eventsShown = 0;
   updateReplayControls();
   scheduleRender();
 });
@@ -404,8 +400,8 @@ function render() {
   if (!model) return;
   trackView.render(model, k);
   plot.render(model, k);
-  renderLeaderboard(model, k);
-  renderEvents(model, k);
+  renderLeaderboard($("leaderboard"), model, k);
+  eventList.render(model, k, app.mode);
   const f = model.frames[k];
   $("sim-state").textContent = app.mode === "replay" ? `${app.model.simState} (replaying)` : model.simState;
   $("sim-step").textContent = f ? String(f.step) : "–";
@@ -422,70 +418,6 @@ function render() {
     : `${driven}${app.liveStatus ?? ""}`;
   $("mode-line").dataset.mode = model.mode ?? "";
   if (app.mode === "replay") $("slider-time").textContent = `t = ${(f?.time ?? 0).toFixed(1)} s`;
-}
-
-// The plan statuses of docs/api.md, short enough for the board (the full one is the tooltip).
-const SHORT_STATUS = {
-  solved: "solved", solved_relaxed: "relaxed", fallback_iterate: "fb iterate",
-  fallback_shifted: "fb shifted", fallback_brake: "fb brake", error: "error",
-};
-const inc = (n, what) => `<span class="${n ? "nz" : ""}" title="${n} ${what}">${n}</span>`;
-
-function renderLeaderboard(model, k) {
-  const rows = model.leaderboard(k);
-  const html = rows.map((r) => {
-    const a = r.agent;
-    if (r.empty) {
-      return `<tr data-agent="${esc(a.id)}"><td>${r.position}</td><td><span class="swatch" style="background:${a.color}"></span> ${esc(a.id)}</td><td colspan="6" class="small">no snapshot yet</td></tr>`;
-    }
-    const gap = r.position === 1 ? "leader"
-      : r.gapS !== null && r.gapS !== undefined
-        ? `+${fmt(r.gapS, 2)} s${r.gapM ? `<div class="planner">${fmt(r.gapM, 1)} m</div>` : ""}`
-        : r.gapM !== null ? `+${fmt(r.gapM, 1)} m` : "–";
-    const fb = r.status && r.status !== "solved";
-    // A finisher no longer plans: its finish time says more than its last plan.
-    const plan = r.finishTime !== undefined ? `<span class="tag fin" title="finished at ${fmt(r.finishTime, 3)} s">fin ${fmt(r.finishTime, 2)} s</span>`
-      : !r.status ? "–"
-        : `<span class="tag${fb ? " fb" : ""}" title="${esc(r.status)}${r.reason && r.reason !== "none" ? `: ${esc(r.reason)}` : ""}">${esc(SHORT_STATUS[r.status] ?? r.status)}</span>`;
-    const alpha = r.alpha === null || r.alpha === undefined ? "–"
-      : model.isAlphaActive(r.alpha) ? `<span class="tag alpha">${fmt(r.alpha, 2)}</span>` : fmt(r.alpha, 2);
-    const cls = r.collidingNow ? "flash-coll" : r.offtrackNow ? "flash-off" : "";
-    const c = r.counts;
-    return `<tr data-agent="${esc(a.id)}" data-position="${r.position}" class="${cls}">
-      <td>${r.position}</td>
-      <td><span class="swatch" style="background:${a.color}"></span> <b>${esc(a.id)}</b><div class="planner" title="planner ${esc(a.planner)}, v_max ${fmt(a.vMax, 2)} m/s">${esc(a.planner)} · ${fmt(a.vMax, 1)}</div></td>
-      <td class="num" data-progress>${fmt(r.s, 1)}</td>
-      <td class="num">${gap}</td>
-      <td class="num">${fmt(r.speed, 2)}</td>
-      <td>${alpha}</td>
-      <td>${plan}</td>
-      <td class="num inc">${inc(c.collisions, "collisions")} ${inc(c.offtrack, "off-track steps")} ${inc(c.fallbacks, "fallbacks")}</td></tr>`;
-  }).join("");
-  const body = $("leaderboard");
-  if (body.dataset.html !== html) { body.innerHTML = html; body.dataset.html = html; }
-}
-
-function renderEvents(model, k) {
-  const events = model.eventsUpTo(k);
-  const list = $("events");
-  // Redrawn when the model, the frame shown or the count changes; new ones flash once.
-  const key = `${model.raceId}/${model.runStartSeq}/${app.mode}/${events.length}/${model.eventVersion}`;
-  if (key === app.eventsKey) return;
-  const sameList = app.eventsKey?.startsWith(`${model.raceId}/${model.runStartSeq}/${app.mode}/`);
-  app.eventsKey = key;
-  if (!sameList || app.mode === "replay") app.eventsShown = events.length;
-  const fresh = events.length - app.eventsShown;
-  const shown = events.slice(-200).reverse();
-  list.innerHTML = shown.map((e, i) =>
-    `<li data-kind="${e.kind}" class="${i < fresh ? "new" : ""}"><span class="t">${e.time.toFixed(1)} s</span><span class="kind">${e.kind}</span><span>${esc(e.text)}</span></li>`).join("") ||
-    `<li class="small">No collisions, off-track steps or fallbacks${model.frames.length ? " so far" : ""}.</li>`;
-  app.eventsShown = events.length;
-}
-
-function renderLegend(model) {
-  $("plot-legend").innerHTML = model.agents.map((a) =>
-    `<span><span class="swatch" style="background:${a.color}"></span> ${esc(a.id)} (${esc(a.planner)})</span>`).join("") +
-    `<span>△ fallback</span>`;
 }
 
 window.addEventListener("resize", scheduleRender);
