@@ -255,7 +255,7 @@ class WorkerRestartTest(unittest.TestCase):
                             ans = c.plan(r, states)
                             break
                         except RapidError as exc:
-                            plan_errors.append(f"{exc.status} {exc.code}: {exc.message}")
+                            plan_errors.append(f"{exc.status} {exc.code}: {exc.message} (POST /plan)")
                             time.sleep(0.5)
                     else:
                         self.fail(f"race {r} does not plan after its worker died\n{d.describe()}")
@@ -278,7 +278,7 @@ class WorkerRestartTest(unittest.TestCase):
                     try:
                         sims = [c.simulation(r)["state"] for r in races]
                     except RapidError as exc:
-                        transient.append(f"{exc.status} {exc.code}: {exc.message}")
+                        transient.append(f"{exc.status} {exc.code}: {exc.message} (GET /simulation)")
                         time.sleep(0.1)
                         continue
                     if "idle" in sims:
@@ -289,6 +289,10 @@ class WorkerRestartTest(unittest.TestCase):
                 # documented as a bug.
                 with self.subTest("no 500 from GET /simulation while the worker restarts"):
                     self.assertFalse([e for e in transient if e.startswith("500")], transient[:3])
+                with self.subTest("errors during the restart are 503 retry answers"):
+                    self.assertFalse([e for e in transient + plan_errors
+                                      if not re.match(r"503 (overloaded|worker_restarted):", e)],
+                                     transient + plan_errors)
                 for r in races:
                     try:
                         c.stop(r)
