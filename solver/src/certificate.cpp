@@ -5,17 +5,23 @@
 namespace rapid::solver::detail {
 
 double agent_cost(const Track& track, int i,
-                  const std::vector<std::vector<Eigen::Vector2d>>& positions, double alpha,
-                  double s_hint_T) {
+                  const std::vector<std::vector<Eigen::Vector2d>>& positions,
+                  const std::vector<double>& weights, double s_hint_T) {
   const std::vector<Eigen::Vector2d>& p = positions[i];
   const int T = static_cast<int>(p.size()) - 1;
   double cost = -track.project(p[T].x(), p[T].y(), s_hint_T).s;
   for (int t = 0; t < T; ++t) {
     for (size_t j = 0; j < positions.size(); ++j) {
-      if (static_cast<int>(j) != i) cost += alpha * (p[t] - positions[j][t]).squaredNorm();
+      if (static_cast<int>(j) != i) cost += weights[j] * (p[t] - positions[j][t]).squaredNorm();
     }
   }
   return cost;
+}
+
+double agent_cost(const Track& track, int i,
+                  const std::vector<std::vector<Eigen::Vector2d>>& positions, double alpha,
+                  double s_hint_T) {
+  return agent_cost(track, i, positions, std::vector<double>(positions.size(), alpha), s_hint_T);
 }
 
 namespace {
@@ -30,6 +36,15 @@ std::vector<Eigen::Vector2d> positions_of(const OcpSolution::AgentPart& part) {
 
 Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
                     IpoptRunner& runner, const CertifySettings& settings) {
+  const size_t K = joint.agents.size();
+  return certify(joint, solution, alpha,
+                 std::vector<std::vector<double>>(K, std::vector<double>(K, alpha)), runner,
+                 settings);
+}
+
+Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
+                    const std::vector<std::vector<double>>& weights, IpoptRunner& runner,
+                    const CertifySettings& settings) {
   Certificate cert;
   cert.alpha = alpha;
   const int K = static_cast<int>(joint.agents.size());
@@ -45,13 +60,15 @@ Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double
     br.dt = joint.dt;
     br.track = joint.track;
     br.agents.push_back(me);
+    br.agents[0].progress_weight = 1.0;  // J^k's own progress term
     std::vector<int> obstacle_of(K, -1);
     for (int j = 0; j < K; ++j) {
       if (j == k) continue;
       obstacle_of[j] = static_cast<int>(br.obstacles.size());
       br.obstacles.push_back(OcpObstacle{joint.agents[j].id, joint_pos[j]});
-      if (alpha > 0) {
-        for (int t = 1; t < T; ++t) br.pair_costs.push_back({0, {true, obstacle_of[j]}, t, alpha});
+      if (weights[k][j] > 0) {
+        for (int t = 1; t < T; ++t)
+          br.pair_costs.push_back({0, {true, obstacle_of[j]}, t, weights[k][j]});
       }
     }
     const int lag = std::max(1, me.model->position_lag());
@@ -73,7 +90,7 @@ Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double
     BestResponseCheck check;
     check.agent = me.id;
     const double hint = me.s_hint[T];
-    check.joint_cost = agent_cost(*joint.track, k, joint_pos, alpha, hint);
+    check.joint_cost = agent_cost(*joint.track, k, joint_pos, weights[k], hint);
 
     auto run = [&](bool warm, double& cost, std::string& status, double& kkt, bool& converged) {
       OcpSolution start;
@@ -106,7 +123,7 @@ Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double
       converged = r.ok();
       std::vector<std::vector<Eigen::Vector2d>> pos = joint_pos;
       if (tnlp->finalized()) pos[k] = positions_of(tnlp->solution().agents[0]);
-      cost = agent_cost(*joint.track, k, pos, alpha, hint);
+      cost = agent_cost(*joint.track, k, pos, weights[k], hint);
     };
     run(true, check.warm_cost, check.warm_status, check.warm_kkt, check.warm_converged);
     run(false, check.cold_cost, check.cold_status, check.cold_kkt, check.cold_converged);

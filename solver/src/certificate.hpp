@@ -15,8 +15,13 @@
 
 namespace rapid::solver::detail {
 
-// J^i = -s(p^i_T) + alpha * sum_{t=0}^{T-1} sum_{j != i} |p^i_t - p^j_t|^2, with s projected near
-// s_hint_T. positions[j][t] for every agent of the problem, t = 0..T.
+// J^i = -s(p^i_T) + sum_{j != i} w_j * sum_{t=0}^{T-1} |p^i_t - p^j_t|^2, with s projected near
+// s_hint_T; w_j is agent i's attraction weight towards j (the paper: alpha for every j).
+// positions[j][t] for every agent of the problem, t = 0..T.
+double agent_cost(const Track& track, int i,
+                  const std::vector<std::vector<Eigen::Vector2d>>& positions,
+                  const std::vector<double>& weights, double s_hint_T);
+// The paper's J^i: the same weight alpha towards every other agent.
 double agent_cost(const Track& track, int i,
                   const std::vector<std::vector<Eigen::Vector2d>>& positions, double alpha,
                   double s_hint_T);
@@ -27,6 +32,13 @@ struct CertifySettings {
 };
 
 // `joint` is the problem RAPID solved (its agents, collisions) and `solution` its solution.
+// weights[k][j] (K x K, k, j index joint.agents) is agent k's attraction weight towards j in its
+// own cost J^k, the weight of the pair's term in the potential RAPID minimised (symmetric);
+// `alpha` is only reported (Algorithm 1's choice).
+Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
+                    const std::vector<std::vector<double>>& weights, IpoptRunner& runner,
+                    const CertifySettings& settings);
+// The paper's game: weight alpha between every pair.
 Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
                     IpoptRunner& runner, const CertifySettings& settings);
 

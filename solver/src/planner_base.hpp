@@ -29,6 +29,9 @@ class PlannerBase : public Planner {
     int ego_k = 0;  // index of the ego in problem.agents
     std::vector<std::vector<Eigen::Vector2d>> predicted;
     double alpha = 0;  // Algorithm 1's choice (RAPID)
+    // RAPID: weights[k][j], agent k's attraction weight towards j in its own cost J^k (indices of
+    // problem.agents), what the certificate checks against.
+    std::vector<std::vector<double>> cost_weights;
     // The snapshot violates a constraint (overlap, off the track): the hard problem cannot be
     // met and the soft one is solved straight away.
     bool relaxed_start = false;

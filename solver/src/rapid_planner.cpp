@@ -41,18 +41,22 @@ class RapidPlanner final : public PlannerBase {
     }
     b.alpha = adaptive_alpha(o, now, b.ego_k);
     const int K = static_cast<int>(p.agents.size());
+    b.cost_weights.assign(K, std::vector<double>(K, 0.0));
     for (int a = 0; a < K; ++a) {
       for (int c = a + 1; c < K; ++c) {
+        const Eigen::VectorXd& xa = p.agents[a].x0;
+        const Eigen::VectorXd& xc = p.agents[c].x0;
+        const double d0 = std::hypot(xa[0] - xc[0], xa[1] - xc[1]);
+        const double alpha_ac =
+            !o.attract_inside_margin && d0 < o.d_min + o.safety_margin ? 0.0 : b.alpha;
+        b.cost_weights[a][c] = b.cost_weights[c][a] = alpha_ac;  // J^a's and J^c's weight
         // The paper's attraction sum runs over t = 0..T-1; t = 0 is a constant.
-        if (b.alpha > 0) {
-          for (int t = 1; t < p.T; ++t) p.pair_costs.push_back({a, {false, c}, t, b.alpha});
+        if (alpha_ac > 0) {
+          for (int t = 1; t < p.T; ++t) p.pair_costs.push_back({a, {false, c}, t, alpha_ac});
         }
         if (!may_meet(p.agents[a].id, p.agents[c].id, r)) continue;
         const int first = std::max(
             1, std::min(p.agents[a].model->position_lag(), p.agents[c].model->position_lag()));
-        const Eigen::VectorXd& xa = p.agents[a].x0;
-        const Eigen::VectorXd& xc = p.agents[c].x0;
-        const double d0 = std::hypot(xa[0] - xc[0], xa[1] - xc[1]);
         for (int t = first; t <= p.T; ++t)
           add_collision(p.collisions, a, {false, c}, t, d0, &b.relaxed_start);
       }
@@ -75,7 +79,7 @@ class RapidPlanner final : public PlannerBase {
         a.s_hint[t] = s;
       }
     }
-    result.certificate = certify(joint, solution, b.alpha, runner_, cs);
+    result.certificate = certify(joint, solution, b.alpha, b.cost_weights, runner_, cs);
   }
 };
 

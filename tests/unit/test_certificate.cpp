@@ -82,6 +82,66 @@ TEST_CASE("converged joint plans of the benchmark scenarios are certified equili
   }
 }
 
+TEST_CASE("per-pair attraction: the certificate checks the costs actually optimised") {
+  // Three cars on the oval's straight: 0 and 1 side by side 0.35 m apart (inside d_min + margin
+  // = 0.4 m, so with attract_inside_margin = false that pair gets no attraction), 2 ahead.
+  auto track = track_named("oval");
+  const double s0 = track->start_s() + 2.0;
+  for (const bool attract : {true, false}) {
+    {
+      CAPTURE(attract);
+      RaceSetup setup;
+      setup.track = track;
+      for (int i = 0; i < 3; ++i) {
+        AgentSpec a;
+        a.id = "a" + std::to_string(i);
+        a.limits.v_max = 2.4 + 0.05 * i;
+        setup.agents.push_back(a);
+      }
+      setup.options.alpha_active = 0.3;
+      setup.options.attract_inside_margin = attract;
+      auto planner = make_planner(PlannerKind::rapid, setup, 0);
+      REQUIRE(planner.ok());
+      PlanRequest r;
+      r.certify = true;
+      r.states = {rapid::test::car(*track, s0, 0.175, 2.0),
+                  rapid::test::car(*track, s0, -0.175, 2.0),
+                  rapid::test::car(*track, s0 + 1.0, 0.0, 2.0)};
+      auto res = planner.value()->plan(r);
+      REQUIRE(res.ok());
+      REQUIRE(res->status == PlanStatus::solved);
+      REQUIRE(res->certificate.has_value());
+      const Certificate& c = *res->certificate;
+      for (const auto& br : c.agents) {
+        CAPTURE(br.agent);
+        CHECK(br.warm_converged);
+        CHECK(br.warm_gain < kNashGapTolerance);
+      }
+      CHECK(c.nash_gap_warm < kNashGapTolerance);
+    }
+  }
+}
+
+TEST_CASE("agent_cost weighs each other agent by its own weight") {
+  using namespace rapid::solver::detail;
+  auto track = track_named("oval");
+  const double s = track->start_s() + 1.0;
+  std::vector<std::vector<Eigen::Vector2d>> pos(3);
+  for (int j = 0; j < 3; ++j) {
+    for (int t = 0; t <= 2; ++t)
+      pos[j].push_back(track->position(s + 0.2 * t) + 0.5 * j * track->normal(s + 0.2 * t));
+  }
+  const double progress = -track->project(pos[0][2].x(), pos[0][2].y(), s + 0.4).s;
+  double d1 = 0, d2 = 0;  // sum over t = 0, 1 of squared distances to agents 1 and 2
+  for (int t = 0; t < 2; ++t) {
+    d1 += (pos[0][t] - pos[1][t]).squaredNorm();
+    d2 += (pos[0][t] - pos[2][t]).squaredNorm();
+  }
+  CHECK(agent_cost(*track, 0, pos, std::vector<double>{9.0, 0.0, 0.2}, s + 0.4) ==
+        doctest::Approx(progress + 0.2 * d2));
+  CHECK(agent_cost(*track, 0, pos, 0.3, s + 0.4) == doctest::Approx(progress + 0.3 * (d1 + d2)));
+}
+
 TEST_CASE("the certificate detects a joint plan that is not an equilibrium") {
   using namespace rapid::solver::detail;
   auto track = track_named("oval");

@@ -30,6 +30,11 @@ struct PlannerOptions {
   double alpha_active = 0.1;
   double alpha_inactive = 0.0;
   double active_threshold_m2 = 2.25;
+  // false: a pair already closer than d_min + safety_margin in the snapshot gets no attraction
+  // (alpha_ij = 0 for that pair, the others keep Algorithm 1's alpha). Per-pair weights keep the
+  // game a potential game (the pair term is shared); the certificate uses the same weights.
+  // true: the paper's single alpha for every pair.
+  bool attract_inside_margin = true;
 
   // Real-time use: wall-time budget of one solve [ms]; 0 = none. Simulations leave it 0 and rely on
   // max_iterations, so a seeded race gives the same result whatever the machine's load.
