@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <string>
 #include <utility>
 
@@ -258,6 +259,8 @@ void record_outcome(const SimResult& r, double dt, RaceRecord* record) {
     record->solve_ms.push_back(a.solve_ms_samples);
   }
   const int last = static_cast<int>(r.log.size()) - 1;
+  // The latest event of each pair (step, culprit): a contact that goes on inherits its cause.
+  std::map<std::pair<int, int>, std::pair<int, std::optional<int>>> previous;
   for (const CollisionEvent& c : r.collisions) {
     RaceCollision out{c.step, c.time, c.a, c.b, c.distance, std::nullopt};
     // The motion that led into the event; an overlap at the start is judged by the motion out.
@@ -268,7 +271,19 @@ void record_outcome(const SimResult& r, double dt, RaceRecord* record) {
       const auto& xa = r.log[at].states;
       out.caused_by = collision_culprit(c.a, xb[c.a].head<2>(), xa[c.a].head<2>(), c.b,
                                         xb[c.b].head<2>(), xa[c.b].head<2>(), dt);
+      // Not closing in over this step (the distance grew or held): this step's motion did not
+      // bring them together; the contact that did is the pair's previous event if it is at most
+      // kBlameContactGap steps old, else nobody is to blame.
+      const double d_before = (xb[c.b].head<2>() - xb[c.a].head<2>()).norm();
+      const double d_at = (xa[c.b].head<2>() - xa[c.a].head<2>()).norm();
+      if (d_at >= d_before - kBlameTieTolerance * dt) {
+        const auto it = previous.find({c.a, c.b});
+        out.caused_by = it != previous.end() && c.step - it->second.first <= kBlameContactGap
+                            ? it->second.second
+                            : std::nullopt;
+      }
     }
+    previous[{c.a, c.b}] = {c.step, out.caused_by};
     record->collisions.push_back(out);
   }
 }

@@ -224,6 +224,43 @@ TEST_CASE("blame: the agent closing in faster caused the collision; equal closin
   CHECK(t.opponent_collisions_caused == 1);
 }
 
+TEST_CASE("blame: an event in which the pair separates continues the contact before it") {
+  const double dt = 0.1;
+  auto race = [&](const std::vector<double>& x0, const std::vector<double>& x1,
+                  const std::vector<int>& events) {
+    SimResult r;
+    r.agents.resize(2);
+    for (size_t k = 0; k < x0.size(); ++k) {
+      SimStep s;
+      s.states = {Eigen::Vector4d(x0[k], 0.0, 0.0, 0.0), Eigen::Vector4d(x1[k], 0.0, 0.0, 0.0)};
+      r.log.push_back(s);
+    }
+    for (int k : events) {
+      const double d = x0[k] - x1[k];
+      r.collisions.push_back(CollisionEvent{k, k * dt, 0, 1, d, Eigen::Vector2d(x1[k], 0.0)});
+    }
+    RaceRecord record;
+    record.ego = 1;
+    record.planners = {PlannerKind::reactive, PlannerKind::rapid};
+    record_outcome(r, dt, &record);
+    REQUIRE(record.collisions.size() == events.size());
+    return record;
+  };
+  // Agent 1 (behind, 2 m/s) runs into agent 0 (0.5 m/s) at step 1; then agent 0 pulls away at
+  // 2.3 and 2.1 m/s while agent 1 drives on at 2 m/s, still overlapping. The closing-speed rule
+  // alone would blame agent 1 at every step (it moves towards agent 0); the distance grows, so
+  // steps 2 and 3 inherit step 1's culprit.
+  const RaceRecord rear =
+      race({0.60, 0.65, 0.88, 1.09, 1.40}, {0.20, 0.40, 0.60, 0.80, 1.00}, {1, 2, 3});
+  CHECK(rear.collisions[0].caused_by == 1);  // closing in: the follower
+  CHECK(rear.collisions[1].caused_by == 1);  // separating: inherited
+  CHECK(rear.collisions[2].caused_by == 1);
+  // Overlapping from the start and separating: nothing brought them together in the race.
+  const RaceRecord start = race({0.40, 0.65, 0.95}, {0.20, 0.40, 0.60}, {0, 1});
+  CHECK_FALSE(start.collisions[0].caused_by.has_value());
+  CHECK_FALSE(start.collisions[1].caused_by.has_value());
+}
+
 TEST_CASE("three agents: the ego starts 1st, 2nd, 3rd in turn; ego_first_by_start sums up") {
   const auto track = track_named("narrow");
   TournamentOptions o = short_options(PlannerKind::reactive, PlannerKind::reactive, 6);

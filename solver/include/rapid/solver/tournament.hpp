@@ -30,7 +30,10 @@
 // Blame (collision_culprit): at a collision event between a and b, each agent's velocity over the
 // step that led to it (finite difference of positions, step - 1 to step) is projected on the unit
 // vector towards the other; the agent with the larger closing component caused it. Within
-// kBlameTieTolerance of each other neither is blamed (a shared collision).
+// kBlameTieTolerance of each other neither is blamed (a shared collision). An event over whose
+// step the pair did not close in (their distance grew or held) continues a contact: it inherits
+// the culprit of the pair's previous event when that is at most kBlameContactGap steps earlier,
+// else it is shared (a follower driving on behind a leader it is separating from is not blamed).
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
@@ -53,6 +56,7 @@ namespace rapid::solver {
 inline constexpr double kOpenTrackRoom = 0.2;
 // Closing speeds closer than this are a shared collision [m/s].
 inline constexpr double kBlameTieTolerance = 1e-3;
+inline constexpr int kBlameContactGap = 2;  // [steps]
 
 struct StartSampling {
   double leader_s_min = 0.0;  // leader's arc length window, relative to the start line [m]
