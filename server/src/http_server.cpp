@@ -4,6 +4,7 @@
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
@@ -26,6 +27,10 @@ using tcp = asio::ip::tcp;
 namespace {
 
 constexpr std::size_t kWatchQueueLimit = 256;
+// A replay is read from the log this many records at a time, each chunk once the previous one is
+// written; live events meanwhile wait (up to kHeldLimit of them).
+constexpr std::int64_t kReplayChunk = 128;
+constexpr std::size_t kHeldLimit = 4096;
 
 // Runs one asynchronous operation on the connection's own io_context to completion.
 template <typename Start>
@@ -104,13 +109,13 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
   bool send(std::string message) override {
     std::lock_guard lock(mutex_);
     if (closed_) return false;
-    if (queued_ >= kWatchQueueLimit) {
-      if (!overflow_) {
-        overflow_ = true;
-        asio::post(ioc_, [self = shared_from_this()] { self->close_slow(); });
-      }
-      return false;
+    if (replaying_) {
+      // Live events wait until the replay before them has been sent.
+      if (held_.size() >= kHeldLimit) return overflow();
+      held_.push_back(std::move(message));
+      return true;
     }
+    if (queued_ >= kWatchQueueLimit) return overflow();
     ++queued_;
     asio::post(ioc_, [self = shared_from_this(), m = std::move(message)]() mutable {
       self->enqueue(std::move(m));
@@ -163,6 +168,38 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
     ioc_.stop();
   }
 
+  // With mutex_ held.
+  bool overflow() {
+    if (!overflow_) {
+      overflow_ = true;
+      asio::post(ioc_, [self = shared_from_this()] { self->close_slow(); });
+    }
+    return false;
+  }
+
+  // The next chunk of the replay, once the previous one has been written; then the live events
+  // that arrived meanwhile.
+  void replay_next() {
+    if (stopped_) return;
+    if (replay_from_ <= replay_to_) {
+      auto last = registry_->replay(race_, replay_from_, replay_to_, kReplayChunk,
+                                    [this](std::string m) { enqueue_direct(std::move(m)); });
+      if (!last || *last < replay_from_) {
+        replay_from_ = replay_to_ + 1;  // the log was cleared or the race deleted meanwhile
+      } else {
+        replay_from_ = *last + 1;
+      }
+      if (!out_.empty()) return;  // write_next() calls back when the chunk is out
+    }
+    std::deque<std::string> held;
+    {
+      std::lock_guard lock(mutex_);
+      replaying_ = false;
+      held.swap(held_);
+    }
+    for (auto& m : held) enqueue_direct(std::move(m));
+  }
+
   void close_slow() {
     enqueue_direct(
         R"({"type":"error","error":{"code":"slow_consumer","message":"more than 256 messages queued: watch again from the last seq you saw","field":""}})");
@@ -197,11 +234,18 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
         from = (*doc)["from"].get<std::int64_t>();
       }
       watching_ = true;
-      auto ok = registry_->watch(race_, from, shared_from_this());
-      if (!ok) {
-        watching_ = false;
-        return reply_error(id, ok.error());
+      {
+        std::lock_guard lock(mutex_);
+        replaying_ = from > 0;
       }
+      auto last = registry_->watch(race_, shared_from_this());
+      if (!last) {
+        watching_ = false;
+        return reply_error(id, last.error());
+      }
+      replay_from_ = std::max<std::int64_t>(from, 1);
+      replay_to_ = from > 0 ? *last : 0;
+      if (from > 0) replay_next();
     } else {
       reply_error(id, api_error(400, "invalid_argument", "type is 'plan' or 'watch'", "type"));
     }
@@ -237,6 +281,8 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
                         self->write_next();
                       } else if (self->closing_after_write_) {
                         self->stop();
+                      } else if (self->replaying()) {
+                        self->replay_next();
                       }
                     });
   }
@@ -250,8 +296,14 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
   beast::flat_buffer buffer_;
   std::deque<std::string> out_;
   bool stopped_ = false, watching_ = false, closing_after_write_ = false;
-  std::mutex mutex_;  // closed_, queued_, overflow_
-  bool closed_ = false, overflow_ = false;
+  bool replaying() {
+    std::lock_guard lock(mutex_);
+    return replaying_;
+  }
+  std::int64_t replay_from_ = 1, replay_to_ = 0;
+  std::mutex mutex_;  // closed_, queued_, overflow_, replaying_, held_
+  bool closed_ = false, overflow_ = false, replaying_ = false;
+  std::deque<std::string> held_;
   std::size_t queued_ = 0;
 };
 
@@ -363,7 +415,15 @@ struct HttpServer::Impl {
       remove_closer(closer);
       const std::string request_id = std::to_string(next_request++);
       if (ec) {
-        if (ec == http::error::header_limit) {
+        if (ec == http::error::body_limit) {
+          // The Content-Length alone is over the limit.
+          write_response(ioc, stream,
+                         error_response(api_error(413, "body_too_large",
+                                                  "bodies are limited to " +
+                                                      std::to_string(config.limits.max_body_bytes) +
+                                                      " bytes")),
+                         false, request_id);
+        } else if (ec == http::error::header_limit) {
           write_response(ioc, stream,
                          error_response(api_error(431, "header_too_large", "headers over 16 KiB")),
                          false, request_id);
@@ -399,8 +459,26 @@ struct HttpServer::Impl {
         stream.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
         run_op(ioc, [&](auto handler) { asio::async_write(stream, asio::buffer(cont), handler); });
       }
-      stream.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
-      ec = run_op(ioc, [&](auto handler) { http::async_read(stream, buffer, parser, handler); });
+      // The body's deadline is a timer of ours, not the stream's: the stream's expiry closes the
+      // socket, and a slow client should still be told 408.
+      stream.expires_never();
+      asio::steady_timer deadline(ioc);
+      bool timed_out = false;
+      deadline.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
+      deadline.async_wait([&](beast::error_code e) {
+        if (e) return;
+        timed_out = true;
+        beast::error_code ignored;
+        stream.socket().cancel(ignored);
+      });
+      ec = run_op(ioc, [&](auto handler) {
+        http::async_read(stream, buffer, parser,
+                         [&deadline, handler](beast::error_code e, std::size_t n) mutable {
+                           deadline.cancel();
+                           handler(e, n);
+                         });
+      });
+      if (timed_out) ec = beast::error::timeout;
       if (ec) {
         if (ec == http::error::body_limit) {
           write_response(ioc, stream,

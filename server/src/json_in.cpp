@@ -50,6 +50,68 @@ std::optional<std::string> non_finite_path(const Json& value, const std::string&
   return std::nullopt;
 }
 
+// A SAX pass that stops at the number that overflowed, knowing where it was.
+class OverflowPath : public nlohmann::json_sax<Json> {
+ public:
+  std::string path() const { return path_; }
+  bool null() override { return value(); }
+  bool boolean(bool) override { return value(); }
+  bool number_integer(number_integer_t) override { return value(); }
+  bool number_unsigned(number_unsigned_t) override { return value(); }
+  bool number_float(number_float_t, const string_t&) override { return value(); }
+  bool string(string_t&) override { return value(); }
+  bool binary(binary_t&) override { return value(); }
+  bool start_object(std::size_t) override {
+    value();
+    stack_.push_back({true, -1, ""});
+    return true;
+  }
+  bool key(string_t& k) override {
+    stack_.back().key = k;
+    return true;
+  }
+  bool end_object() override {
+    stack_.pop_back();
+    return true;
+  }
+  bool start_array(std::size_t) override {
+    value();
+    stack_.push_back({false, -1, ""});
+    return true;
+  }
+  bool end_array() override {
+    stack_.pop_back();
+    return true;
+  }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception&) override {
+    // The failing value is the next one in the innermost container.
+    if (!stack_.empty() && !stack_.back().object) ++stack_.back().index;
+    path_.clear();
+    for (const auto& level : stack_) {
+      if (level.object) {
+        if (!path_.empty()) path_.push_back('.');
+        path_.append(level.key);
+      } else {
+        path_ += "[" + std::to_string(level.index) + "]";
+      }
+    }
+    return false;
+  }
+
+ private:
+  struct Level {
+    bool object;
+    int index;
+    std::string key;
+  };
+  bool value() {
+    if (!stack_.empty() && !stack_.back().object) ++stack_.back().index;
+    return true;
+  }
+  std::vector<Level> stack_;
+  std::string path_;
+};
+
 const char* type_name(const Json& v) {
   if (v.is_null()) return "null";
   if (v.is_boolean()) return "a boolean";
@@ -72,8 +134,10 @@ Expected<Json> parse_json_body(std::string_view text) {
   try {
     doc = Json::parse(text.begin(), text.end());
   } catch (const Json::out_of_range& e) {
+    OverflowPath finder;
+    (void)Json::sax_parse(text.begin(), text.end(), &finder);
     return api_error(400, "not_finite",
-                     std::string("a number is too large for a double: ") + e.what());
+                     std::string("a number is too large for a double: ") + e.what(), finder.path());
   } catch (const Json::exception& e) {
     return api_error(400, "malformed_json", std::string("the body is not valid JSON: ") + e.what());
   }

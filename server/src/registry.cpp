@@ -408,7 +408,8 @@ void Registry::record(Race& race, const std::string& kind, const std::string& bo
 }
 
 Expected<std::string> Registry::plan(const std::string& id, const Json& body,
-                                     std::chrono::steady_clock::time_point started) {
+                                     std::chrono::steady_clock::time_point started,
+                                     std::string_view raw) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
   {
@@ -441,9 +442,18 @@ Expected<std::string> Registry::plan(const std::string& id, const Json& body,
   --r->in_flight;
   if (!reply) return reply.error();
   ++r->plans_served;
-  record(*r, "plan",
-         "{\"request\":" + body.dump(-1, ' ', false, Json::error_handler_t::replace) +
-             ",\"response\":" + reply->body + "}");
+  // The request as received (it parsed as one JSON object, so it embeds as one) unless it spans
+  // lines (the log is JSON lines); the answer as the worker wrote it.
+  std::string entry = "{\"request\":";
+  if (raw.empty() || raw.find_first_of("\r\n") != std::string_view::npos) {
+    entry += body.dump(-1, ' ', false, Json::error_handler_t::replace);
+  } else {
+    entry += raw;
+  }
+  entry += ",\"response\":";
+  entry += reply->body;
+  entry += '}';
+  record(*r, "plan", entry);
   if (metrics_) {
     const double latency =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
@@ -514,26 +524,37 @@ Expected<bool> Registry::read_log(const std::string& id, std::int64_t from, std:
   return true;
 }
 
-Expected<bool> Registry::watch(const std::string& id, std::int64_t from,
-                               std::shared_ptr<Watcher> w) {
+Expected<std::int64_t> Registry::watch(const std::string& id, std::shared_ptr<Watcher> w) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  // Under the race's lock no record is appended: the replay and the live stream do not overlap.
+  // Under the race's lock no record is appended: every later record reaches the watcher live.
   std::lock_guard lock(r->mutex);
-  if (from > 0) {
-    bool alive = true;
-    store_->read_log(
-        id, from, -1, [&](std::int64_t seq, std::string_view kind, std::string_view body) {
-          const std::string type = kind == "plan" ? "plan_served" : std::string(kind);
-          alive = w->send(with_prefix(
-              "\"type\":\"" + type + "\",\"seq\":" + std::to_string(seq) + ",\"replay\":true",
-              std::string(body)));
-          return alive;
-        });
-    if (!alive) return api_error(503, "overloaded", "the log is too long to replay at once");
-  }
+  const std::int64_t last = store_->log_size(id);
   r->watchers.push_back(std::move(w));
-  return true;
+  return last;
+}
+
+Expected<std::int64_t> Registry::replay(const std::string& id, std::int64_t from, std::int64_t to,
+                                        std::int64_t limit,
+                                        const std::function<void(std::string)>& visit) {
+  auto r = find(id);
+  if (!r) return api_error(404, "not_found", "no race '" + id + "'");
+  std::int64_t last = from - 1;
+  std::string error;
+  const bool ok = store_->read_log(
+      id, from, std::min(limit, to - from + 1),
+      [&](std::int64_t seq, std::string_view kind, std::string_view body) {
+        if (seq > to) return false;
+        const std::string type = kind == "plan" ? "plan_served" : std::string(kind);
+        visit(with_prefix(
+            "\"type\":\"" + type + "\",\"seq\":" + std::to_string(seq) + ",\"replay\":true",
+            std::string(body)));
+        last = seq;
+        return true;
+      },
+      &error);
+  if (!ok) return api_error(500, "internal", "cannot read the log: " + error);
+  return last;
 }
 
 void Registry::unwatch(const std::string& id, const Watcher* w) {

@@ -53,15 +53,24 @@ class Registry {
   Expected<Json> get_race(const std::string& id) const;
   Expected<Json> delete_race(const std::string& id);
   // Plans: the answer's JSON text. `started` is when the request arrived (latency metric).
+  // `raw`: the body's text as received, logged as is (empty: `body` is dumped instead).
   Expected<std::string> plan(const std::string& id, const Json& body,
-                             std::chrono::steady_clock::time_point started);
+                             std::chrono::steady_clock::time_point started,
+                             std::string_view raw = {});
   Expected<Json> simulate(const std::string& id, const Json& body);
   Expected<Json> simulation(const std::string& id);
   // The log as JSON lines ({"seq", "kind", ...} each); visit returns false to stop.
   Expected<bool> read_log(const std::string& id, std::int64_t from, std::int64_t limit,
                           const std::function<bool(const std::string& line)>& visit);
-  // Watch mode: replays the log from `from` (0: nothing), then streams every event.
-  Expected<bool> watch(const std::string& id, std::int64_t from, std::shared_ptr<Watcher> w);
+  // Watch mode: subscribes `w` to every event from now on and returns the log's last seq at that
+  // moment (live events have larger seqs), so the watcher can replay up to it without a gap or an
+  // overlap.
+  Expected<std::int64_t> watch(const std::string& id, std::shared_ptr<Watcher> w);
+  // Watch-mode messages (`"replay": true`) of the log records from..to (inclusive), at most
+  // `limit`; returns the last seq visited (from - 1 if none).
+  Expected<std::int64_t> replay(const std::string& id, std::int64_t from, std::int64_t to,
+                                std::int64_t limit,
+                                const std::function<void(std::string message)>& visit);
   void unwatch(const std::string& id, const Watcher* w);
 
  private:

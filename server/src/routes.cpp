@@ -152,7 +152,7 @@ Router::Router(Registry* registry, Metrics* metrics, std::string web_root, std::
       "PlanResponse", [&reg](HttpRequest& req) {
         auto body = body_json(req);
         if (!body) return error_response(body.error());
-        auto out = reg.plan(req.params["id"], *body, req.started);
+        auto out = reg.plan(req.params["id"], *body, req.started, req.body);
         if (!out) return error_response(out.error());
         return json_response(200, std::move(*out));
       });

@@ -119,7 +119,7 @@ Expected<WorkerReply> WorkerPool::call(int worker, Json request,
   };
   if (!written) {
     forget();
-    return api_error(503, "overloaded", "the solver worker is restarting; retry");
+    return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
   }
   if (future.wait_for(timeout) != std::future_status::ready) {
     forget();
@@ -168,8 +168,9 @@ void WorkerPool::reader(int index) {
     {
       std::lock_guard lock(w.pending_mutex);
       for (auto& [id, p] : w.pending) {
-        p->promise.set_value(
-            api_error(500, "internal", "the solver worker died while answering; it is restarted"));
+        p->promise.set_value(api_error(
+            503, "worker_restarted",
+            "the solver worker died while answering; it is restarted (planners cold): retry"));
       }
       w.in_flight -= static_cast<int>(w.pending.size());
       w.pending.clear();
