@@ -56,7 +56,10 @@ TEST_CASE("bodies: malformed, too deep, non-finite") {
   auto big = parse_json_body(R"({"x": [1, 1e400]})");
   REQUIRE_FALSE(big.ok());
   CHECK(big.error().code == "not_finite");
+  CHECK(big.error().field == "x[1]");
   CHECK(parse_json_body(R"({"x": -1e400})").error().code == "not_finite");
+  CHECK(parse_json_body(R"({"a": {"b": [0, [1, 2e999]]}})").error().field == "a.b[1][1]");
+  CHECK(parse_json_body(R"({"a": 1, "v": 1e999})").error().field == "v");
 }
 
 TEST_CASE("race definitions: defaults filled, round trip exact") {
