@@ -61,3 +61,8 @@ add_test(NAME test_server_json COMMAND test_server_json)
 add_test(NAME integration COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/integration/run.sh)
 set_tests_properties(integration PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>"
                                             TIMEOUT 900)
+
+# Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
+# installs chromium and Node.js with apt and playwright-core with npm ci when missing).
+add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
+set_tests_properties(browser PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>" TIMEOUT 900)
