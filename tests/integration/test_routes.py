@@ -246,6 +246,9 @@ class RoutesTest(DaemonTestCase):
             self.assertIn("request", rec)
             self.assertIn("response", rec)
         self.assertEqual([r["request"]["stamp"] for r in lines], [0.0, 0.1, 0.2])
+        # GET /races/{id}: log_records, the log's length and its last seq.
+        self.assertEqual(self.client.race(race_id)["log_records"], 3)
+        self.assertEqual(lines[-1]["seq"], 3)
         code, text, _ = curl(self.daemon, "GET",
                              f"/api/v1/races/{race_id}/log?from={lines[1]['seq']}&limit=1")
         self.assertEqual(code, 200)

@@ -232,6 +232,28 @@ class StreamTest(DaemonTestCase):
             self.assertNotIn("replay", msg)
             self.assertEqual(msg["request"]["stamp"], 7.0)
 
+    def test_replay_longer_than_the_watch_queue(self):
+        """A replay is not a slow consumer: 300 records (more than the 256-message queue) come
+        out whole and in order, then live events."""
+        race_id = self.client.create_race(track="hairpin", agents=[
+            {"id": "a0", "model": "dubins", "planner": "reactive"}])
+        n = 300
+        for k in range(n):
+            self.client.plan(race_id, {"a0": HAIRPIN_GRID[0]}, stamp=float(k))
+        race = self.client.race(race_id)
+        self.assertEqual(race["log_records"], n)
+        with self.client.stream(race_id, timeout=60) as ws:
+            it = ws.watch(from_seq=1, timeout=20)
+            got = [m for _, m in zip(range(n), it)]
+            self.assertEqual([m["type"] for m in got if m["type"] != "plan_served"], [],
+                             [m for m in got if m["type"] != "plan_served"][:1])
+            self.assertEqual([m["request"]["stamp"] for m in got], [float(k) for k in range(n)])
+            self.assertTrue(all(m.get("replay") for m in got))
+            self.client.plan(race_id, {"a0": HAIRPIN_GRID[0]}, stamp=1000.0)
+            live = next(it)
+            self.assertEqual((live["type"], live["request"]["stamp"]), ("plan_served", 1000.0))
+            self.assertNotIn("replay", live)
+
     def test_watch_sees_sim_reset_and_replay_from_a_reset(self):
         race_id = self.new_race()
         self.client.step(race_id)
