@@ -29,6 +29,7 @@ add_subdirectory(solver)
 add_subdirectory(solver/io)
 add_subdirectory(server/store)
 add_subdirectory(server)
+add_subdirectory(clients/cpp)
 add_subdirectory(apps/rapid)
 
 if(RAPID_BUILD_TESTS)

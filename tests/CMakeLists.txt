@@ -66,3 +66,18 @@ set_tests_properties(integration PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE
 # installs chromium and Node.js with apt and playwright-core with npm ci when missing).
 add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
 set_tests_properties(browser PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>" TIMEOUT 900)
+
+# The C++ client against the real daemon (clients/cpp; its test support in clients/cpp/testing).
+add_executable(test_cpp_client unit/test_cpp_client.cpp)
+target_link_libraries(test_cpp_client PRIVATE rapid_doctest_main rapid::client doctest::doctest)
+target_include_directories(test_cpp_client PRIVATE ${PROJECT_SOURCE_DIR}/clients/cpp)
+target_compile_definitions(test_cpp_client PRIVATE RAPID_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
+                                                   RAPID_CLI="$<TARGET_FILE:rapid>")
+add_dependencies(test_cpp_client rapid)
+add_test(NAME test_cpp_client COMMAND test_cpp_client)
+set_tests_properties(test_cpp_client PROPERTIES TIMEOUT 300)
+
+# Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
+# installs chromium and Node.js with apt and playwright-core with npm ci when missing).
+add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
+set_tests_properties(browser PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>" TIMEOUT 900)

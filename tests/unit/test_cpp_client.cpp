@@ -1,0 +1,363 @@
+// The C++ client (clients/cpp) against the real daemon binary on a free loopback port: every call
+// and its error cases, as a user of the public API sees them.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+#include "rapid/client/client.hpp"
+#include "rapid/client/stream.hpp"
+#include "testing/local_daemon.hpp"
+
+namespace rc = rapid::client;
+using namespace std::chrono_literals;
+
+namespace {
+
+rc::testing::LocalDaemon& daemon() {
+  static rc::testing::LocalDaemon d(RAPID_CLI);
+  return d;
+}
+
+rc::ClientOptions options() {
+  rc::ClientOptions o;
+  o.port = daemon().port();
+  return o;
+}
+
+rc::RaceDefinition quad_race() {
+  rc::RaceDefinition def;
+  def.track = "hairpin";
+  def.agents = {{.id = "ego", .model = "quadrotor", .planner = "rapid", .v_max = 1.5},
+                {.id = "opp", .model = "quadrotor", .planner = "reactive", .v_max = 1.8}};
+  return def;
+}
+
+rc::PlanRequest grid_request(double stamp = 0.0) {
+  rc::PlanRequest r;
+  r.stamp = stamp;
+  r.states = {{"ego", {3.5, 0.35, 1.0, 0, 0, 0}}, {"opp", {2.8, -0.35, 1.0, 0, 0, 0}}};
+  r.ego = "ego";
+  return r;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+TEST_CASE("the daemon starts") {
+  REQUIRE(daemon().ok());
+}
+
+TEST_CASE("health and info") {
+  rc::Client client(options());
+  auto h = client.health();
+  REQUIRE(h.ok());
+  CHECK(h->status == "ok");
+  CHECK(h->workers == 2);
+  auto info = client.info();
+  REQUIRE(info.ok());
+  CHECK(info->api == "v1");
+  REQUIRE(info->models.count("quadrotor") == 1);
+  CHECK(info->models["quadrotor"].nx == 6);
+  CHECK(info->models["quadrotor"].control.at(0) == "vx");
+  CHECK(info->models["quadrotor"].defaults.at("v_max") > 0);
+  CHECK(std::find(info->planners.begin(), info->planners.end(), "reactive") !=
+        info->planners.end());
+  CHECK(info->limits.at("max_agents") == 10);
+  CHECK(info->planner_defaults.at("horizon") == 5);
+  CHECK(info->planner_defaults.at("warm_start") == 1);
+}
+
+TEST_CASE("tracks: list, get, upload and their errors") {
+  rc::Client client(options());
+  auto list = client.tracks();
+  REQUIRE(list.ok());
+  bool hairpin = false;
+  for (const auto& t : *list) hairpin |= t.name == "hairpin" && t.builtin;
+  CHECK(hairpin);
+
+  auto t = client.track("hairpin");
+  REQUIRE(t.ok());
+  CHECK(t->summary.name == "hairpin");
+  CHECK(t->centerline.size() == t->s.size());
+  CHECK(t->w_left.size() == t->s.size());
+  CHECK(t->bbox[2] > t->bbox[0]);
+  CHECK(t->start.s == doctest::Approx(t->start_s));
+
+  auto missing = client.track("no_such_track");
+  REQUIRE(!missing.ok());
+  CHECK(missing.error().status == 404);
+  CHECK(missing.error().code == "not_found");
+
+  const std::string csv = read_file(std::string(RAPID_TEST_DATA_DIR) + "/kidney.csv");
+  REQUIRE(!csv.empty());
+  auto up = client.upload_track("kidney_cpp", csv, "text/csv");
+  REQUIRE(up.ok());
+  CHECK(*up == "kidney_cpp");
+  auto again = client.upload_track("kidney_cpp", csv, "text/csv");
+  REQUIRE(!again.ok());
+  CHECK(again.error().status == 409);
+  CHECK(again.error().code == "track_exists");
+  auto media = client.upload_track("kidney_cpp2", csv, "text/plain");
+  REQUIRE(!media.ok());
+  CHECK(media.error().code == "unsupported_media_type");
+  auto bad_name = client.upload_track("bad name!", csv, "text/csv");
+  REQUIRE(!bad_name.ok());
+  CHECK(bad_name.error().code == "invalid_name");
+}
+
+TEST_CASE("races: create, list, get, delete and their errors") {
+  rc::Client client(options());
+  auto id = client.create_race(quad_race());
+  REQUIRE(id.ok());
+  CHECK(id->size() == 13);
+
+  auto list = client.races();
+  REQUIRE(list.ok());
+  bool found = false;
+  for (const auto& r : *list)
+    if (r.race_id == *id) {
+      found = true;
+      CHECK(r.agents == std::vector<std::string>{"ego", "opp"});
+      CHECK(r.simulation == "idle");
+    }
+  CHECK(found);
+
+  auto race = client.race(*id);
+  REQUIRE(race.ok());
+  CHECK(race->summary.track == "hairpin");
+  REQUIRE(race->definition.agents.size() == 2);
+  CHECK(race->definition.agents[1].planner.value_or("") == "reactive");
+  CHECK(race->definition.agents[0].v_max.value_or(0) == doctest::Approx(1.5));
+  CHECK(race->definition.agents[0].radius.has_value());  // defaults filled in
+  CHECK(race->definition.planner.horizon.value_or(0) == 5);
+  CHECK(race->definition.planner.dt.value_or(0) == doctest::Approx(0.1));
+
+  auto bad = quad_race();
+  bad.agents[1].v_max = -1.0;
+  auto refused = client.create_race(bad);
+  REQUIRE(!refused.ok());
+  CHECK(refused.error().status == 422);
+  CHECK(refused.error().code == "out_of_range");
+  CHECK(refused.error().field == "agents[1].v_max");
+
+  auto dup = quad_race();
+  dup.agents[1].id = "ego";
+  auto duplicate = client.create_race(dup);
+  REQUIRE(!duplicate.ok());
+  CHECK(duplicate.error().code == "duplicate_agent");
+
+  auto no_track = quad_race();
+  no_track.track = "no_such_track";
+  CHECK(!client.create_race(no_track).ok());
+
+  auto del = client.delete_race(*id);
+  REQUIRE(del.ok());
+  CHECK(*del == *id);
+  auto gone = client.race(*id);
+  REQUIRE(!gone.ok());
+  CHECK(gone.error().code == "not_found");
+  auto del_again = client.delete_race(*id);
+  REQUIRE(!del_again.ok());
+  CHECK(del_again.error().status == 404);
+}
+
+TEST_CASE("plan: a solved plan, keep-alive, and the error cases") {
+  rc::Client client(options());
+  auto id = client.create_race(quad_race());
+  REQUIRE(id.ok());
+
+  auto req = grid_request(1.25);
+  req.certify = true;
+  auto plan = client.plan(*id, req);
+  REQUIRE(plan.ok());
+  CHECK(plan->stamp == doctest::Approx(1.25));
+  CHECK(plan->ego == "ego");
+  CHECK(plan->planner == "rapid");
+  CHECK(plan->fallback == (plan->status != "solved"));
+  REQUIRE(plan->plans.count("ego") == 1);
+  REQUIRE(plan->plans.count("opp") == 1);  // RAPID plans the joint equilibrium
+  const auto& traj = plan->plans["ego"];
+  REQUIRE(traj.states.size() == 6);
+  CHECK(traj.controls.size() == 5);
+  CHECK(traj.states[0] == req.states["ego"]);
+  CHECK(plan->nash_gap.has_value());
+  CHECK(plan->progress.count("opp") == 1);
+
+  // The reactive drone's own plan, over the same connection, many times.
+  auto opp_req = grid_request(1.35);
+  opp_req.ego = "opp";
+  for (int i = 0; i < 5; ++i) {
+    auto p = client.plan(*id, opp_req);
+    REQUIRE(p.ok());
+    CHECK(p->planner == "reactive");
+    CHECK(p->plans.count("ego") == 0);
+  }
+
+  auto wrong = grid_request();
+  wrong.states["opp"] = {1.0, 2.0, 3.0};
+  auto ws = client.plan(*id, wrong);
+  REQUIRE(!ws.ok());
+  CHECK(ws.error().status == 400);
+  CHECK(ws.error().code == "wrong_size");
+  CHECK(ws.error().field == "states.opp");
+
+  auto unknown = grid_request();
+  unknown.states["cf9"] = {0, 0, 1, 0, 0, 0};
+  auto ua = client.plan(*id, unknown);
+  REQUIRE(!ua.ok());
+  CHECK(ua.error().code == "unknown_agent");
+
+  auto far = grid_request();
+  far.states["opp"] = {500, 500, 1, 0, 0, 0};
+  auto implausible = client.plan(*id, far);
+  REQUIRE(!implausible.ok());
+  CHECK(implausible.error().status == 422);
+  CHECK(implausible.error().code == "implausible_state");
+
+  auto missing_race = client.plan("r000000000000", grid_request());
+  REQUIRE(!missing_race.ok());
+  CHECK(missing_race.error().code == "not_found");
+
+  // An error answer leaves the connection usable.
+  CHECK(client.plan(*id, grid_request(2.0)).ok());
+  client.delete_race(*id);
+}
+
+TEST_CASE("plan: a daemon that does not answer in time is a timeout, then recovers") {
+  rc::Client client(options());
+  auto id = client.create_race(quad_race());
+  REQUIRE(id.ok());
+  REQUIRE(client.plan(*id, grid_request()).ok());
+  daemon().pause();
+  auto late = client.plan(*id, grid_request(0.1), 300ms);
+  daemon().resume();
+  REQUIRE(!late.ok());
+  CHECK(late.error().code == rc::Error::timeout);
+  CHECK(late.error().is_transport());
+  // The next request gets its own answer, never the late one.
+  auto next = client.plan(*id, grid_request(0.2));
+  REQUIRE(next.ok());
+  CHECK(next->stamp == doctest::Approx(0.2));
+  client.delete_race(*id);
+}
+
+TEST_CASE("a daemon that is not there is connection_failed") {
+  rc::ClientOptions o;
+  o.port = 1;  // nothing listens on port 1 here
+  rc::Client client(o);
+  auto h = client.health();
+  REQUIRE(!h.ok());
+  CHECK(h.error().code == rc::Error::connection_failed);
+  CHECK(h.error().status == 0);
+  auto s = rc::Stream::connect(o, "demo");
+  REQUIRE(!s.ok());
+  CHECK(s.error().code == rc::Error::connection_failed);
+}
+
+TEST_CASE("simulate, simulation, race_busy and the log") {
+  rc::Client client(options());
+  auto id = client.create_race(quad_race());
+  REQUIRE(id.ok());
+  auto step = client.simulate(*id, {.action = "step"});
+  REQUIRE(step.ok());
+  CHECK(step->step == 1);
+  auto state = client.simulation(*id);
+  REQUIRE(state.ok());
+  CHECK(state->step == 1);
+  auto start = client.simulate(*id, {.action = "start", .realtime = true});
+  REQUIRE(start.ok());
+  CHECK(start->state == "running");
+  auto busy = client.plan(*id, grid_request());
+  REQUIRE(!busy.ok());
+  CHECK(busy.error().status == 409);
+  CHECK(busy.error().code == "race_busy");
+  auto stop = client.simulate(*id, {.action = "stop"});
+  REQUIRE(stop.ok());
+  auto after = client.simulation(*id);
+  REQUIRE(after.ok());
+  CHECK(after->state == "stopped");
+  CHECK(after->result_json.has_value());
+  auto bad = client.simulate(*id, {.action = "jump"});
+  REQUIRE(!bad.ok());
+  CHECK(bad.error().field == "action");  // 422 out_of_range, like an unknown model or planner
+
+  auto log = client.log(*id);
+  REQUIRE(log.ok());
+  REQUIRE(log->size() >= 2);
+  CHECK(log->front().find("\"seq\"") != std::string::npos);
+  auto limited = client.log(*id, 1, 1);
+  REQUIRE(limited.ok());
+  CHECK(limited->size() == 1);
+  auto bad_query = client.log(*id, -5);
+  REQUIRE(!bad_query.ok());
+  CHECK(bad_query.error().code == "invalid_query");
+  client.delete_race(*id);
+}
+
+TEST_CASE("stream: plan exchange, errors, watch") {
+  rc::Client client(options());
+  auto id = client.create_race(quad_race());
+  REQUIRE(id.ok());
+
+  auto stream = rc::Stream::connect(options(), *id);
+  REQUIRE(stream.ok());
+  auto plan = stream->plan(grid_request(3.0));
+  REQUIRE(plan.ok());
+  CHECK(plan->stamp == doctest::Approx(3.0));
+  CHECK(plan->plans.at("ego").states.size() == 6);
+
+  auto wrong = grid_request();
+  wrong.states["ego"] = {1.0};
+  auto err = stream->plan(wrong);
+  REQUIRE(!err.ok());
+  CHECK(err.error().code == "wrong_size");
+  CHECK(err.error().field == "states.ego");
+  CHECK(stream->is_open());
+
+  // A watcher sees plans served to any client; with from = 1 it first replays the log.
+  auto watcher = rc::Stream::connect(options(), *id);
+  REQUIRE(watcher.ok());
+  REQUIRE(watcher->watch(1).ok());
+  auto replayed = watcher->next_event(5s);
+  REQUIRE(replayed.ok());
+  CHECK(replayed->type == "plan_served");
+  CHECK(replayed->replay);
+  CHECK(replayed->seq == 1);
+  auto idle = watcher->next_event(100ms);  // nothing else recorded: a timeout, stream still open
+  REQUIRE(!idle.ok());
+  CHECK(idle.error().code == rc::Error::timeout);
+  CHECK(watcher->is_open());
+  REQUIRE(client.plan(*id, grid_request(4.0)).ok());
+  auto live = watcher->next_event(5s);
+  REQUIRE(live.ok());
+  CHECK(live->type == "plan_served");
+  CHECK(!live->replay);
+  CHECK(live->seq == 2);
+  CHECK(live->json.find("\"stamp\":4.0") != std::string::npos);
+
+  auto bad_type = watcher->send_text(R"({"type": "fly"})");
+  REQUIRE(bad_type.ok());
+  auto ev = watcher->next_event(5s);
+  REQUIRE(ev.ok());
+  CHECK(ev->type == "error");
+  REQUIRE(ev->error.has_value());
+  CHECK(ev->error->code == "invalid_argument");
+
+  REQUIRE(client.delete_race(*id).ok());
+  auto deleted = watcher->next_event(5s);
+  REQUIRE(deleted.ok());
+  CHECK(deleted->type == "race_deleted");
+
+  auto nowhere = rc::Stream::connect(options(), "r000000000000");
+  REQUIRE(!nowhere.ok());
+  CHECK(nowhere.error().status == 404);
+  CHECK(nowhere.error().code == "not_found");
+}
