@@ -30,6 +30,7 @@ add_subdirectory(solver/io)
 add_subdirectory(server/store)
 add_subdirectory(server)
 add_subdirectory(clients/cpp)
+add_subdirectory(hardware_adapter)
 add_subdirectory(apps/rapid)
 
 if(RAPID_BUILD_TESTS)

@@ -81,3 +81,17 @@ set_tests_properties(test_cpp_client PROPERTIES TIMEOUT 300)
 # installs chromium and Node.js with apt and playwright-core with npm ci when missing).
 add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
 set_tests_properties(browser PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>" TIMEOUT 900)
+
+# The hardware adapter: its parts, each safety rule (scripted daemon, simulated drones), and the
+# three-drone race end to end with the sim source and sink against the real daemon.
+foreach(t test_adapter_parts test_adapter_safety test_adapter_e2e)
+  add_executable(${t} unit/${t}.cpp)
+  target_link_libraries(${t} PRIVATE rapid_doctest_main rapid::adapter doctest::doctest)
+  target_include_directories(${t} PRIVATE ${PROJECT_SOURCE_DIR}/hardware_adapter
+                                          ${PROJECT_SOURCE_DIR}/clients/cpp)
+  target_compile_definitions(${t} PRIVATE RAPID_CLI="$<TARGET_FILE:rapid>"
+                                          RAPID_ADAPTER="$<TARGET_FILE:rapid_adapter>")
+  add_test(NAME ${t} COMMAND ${t})
+endforeach()
+add_dependencies(test_adapter_e2e rapid rapid_adapter)
+set_tests_properties(test_adapter_e2e PROPERTIES TIMEOUT 600)
