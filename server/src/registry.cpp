@@ -200,6 +200,21 @@ Expected<bool> Registry::open_in_worker(Race& race) {
   return true;
 }
 
+Expected<WorkerReply> Registry::call_race(Race& race, Json request) {
+  const auto timeout = std::chrono::milliseconds(config_.limits.request_timeout_ms);
+  auto reply = pool_->call(race.worker, request, timeout);
+  if (reply || reply.error().code != "race_not_open") return reply;
+  // The worker was restarted and has not reopened this race yet: open it now and ask again.
+  if (auto ok = open_in_worker(race); !ok) {
+    return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
+  }
+  reply = pool_->call(race.worker, std::move(request), timeout);
+  if (!reply && reply.error().code == "race_not_open") {
+    return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
+  }
+  return reply;
+}
+
 Json Registry::list_tracks() const {
   std::lock_guard lock(mutex_);
   Json out = Json::array();
@@ -437,8 +452,7 @@ Expected<std::string> Registry::plan(const std::string& id, const Json& body,
                   {"call", plan_call_json(*call)},
                   {"queued_ns", monotonic_ns()}};
   // Wait for the worker at most the request timeout, or the plan's deadline with a margin.
-  auto reply = pool_->call(r->worker, std::move(request),
-                           std::chrono::milliseconds(config_.limits.request_timeout_ms));
+  auto reply = call_race(*r, std::move(request));
   --r->in_flight;
   if (!reply) return reply.error();
   ++r->plans_served;
@@ -482,8 +496,7 @@ Expected<Json> Registry::simulate(const std::string& id, const Json& body) {
   }
   Json request = {{"op", "simulate"}, {"race", r->id}, {"action", *action}};
   if (realtime) request["realtime"] = *realtime;
-  auto reply = pool_->call(r->worker, std::move(request),
-                           std::chrono::milliseconds(config_.limits.request_timeout_ms));
+  auto reply = call_race(*r, std::move(request));
   if (!reply) return reply.error();
   if (*action == "reset") record(*r, "sim_reset", "{}");
   auto state = parse_json_body(reply->body);
@@ -499,8 +512,7 @@ Expected<Json> Registry::simulate(const std::string& id, const Json& body) {
 Expected<Json> Registry::simulation(const std::string& id) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  auto reply = pool_->call(r->worker, Json{{"op", "sim_state"}, {"race", r->id}},
-                           std::chrono::milliseconds(config_.limits.request_timeout_ms));
+  auto reply = call_race(*r, Json{{"op", "sim_state"}, {"race", r->id}});
   if (!reply) return reply.error();
   auto state = parse_json_body(reply->body);
   if (!state) return api_error(500, "internal", "worker answered no state");

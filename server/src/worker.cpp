@@ -118,7 +118,8 @@ class Worker {
   Race* find(const Json& id, const Json& header) {
     const auto it = races_.find(header.at("race").get<std::string>());
     if (it == races_.end()) {
-      reply_error(id, api_error(404, "not_found", "race not open in this worker"));
+      // Internal: the daemon reopens the race and asks again (Registry::call_race).
+      reply_error(id, api_error(503, "race_not_open", "race not open in this worker"));
       return nullptr;
     }
     return &it->second;
