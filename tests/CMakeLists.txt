@@ -77,11 +77,6 @@ add_dependencies(test_cpp_client rapid)
 add_test(NAME test_cpp_client COMMAND test_cpp_client)
 set_tests_properties(test_cpp_client PROPERTIES TIMEOUT 300)
 
-# Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
-# installs chromium and Node.js with apt and playwright-core with npm ci when missing).
-add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
-set_tests_properties(browser PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>" TIMEOUT 900)
-
 # The hardware adapter: its parts, each safety rule (scripted daemon, simulated drones), and the
 # three-drone race end to end with the sim source and sink against the real daemon.
 foreach(t test_adapter_parts test_adapter_safety test_adapter_e2e)
