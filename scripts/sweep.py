@@ -22,22 +22,24 @@ import os
 import subprocess
 import sys
 
-# name -> extra flags of `rapid tournament` (everything else at the binary's defaults).
-# One-at-a-time around the defaults of commit 9cdf879 (alpha_active 0.1, alpha_inactive 0,
-# D 2.25 m^2, d_min 0.3 m, safety margin 0.1 m, horizon 5), plus a few combinations.
+# name -> flags of `rapid tournament`. One setting at a time around the defaults of commit 9cdf879
+# (alpha_active 0.1, alpha_inactive 0, D 2.25 m^2, d_min 0.3 m, safety margin 0.1 m, horizon 5),
+# every entry explicit so that the table does not move with later defaults (the sweep chose
+# safety margin 0.2 m, the default since).
+OLD_MARGIN = ["--safety-margin", "0.1"]
 GRID = {
-    "base": [],
-    "aa0.03": ["--alpha-active", "0.03"],
-    "aa0.3": ["--alpha-active", "0.3"],
-    "aa1": ["--alpha-active", "1.0"],
-    "ai0.03": ["--alpha-inactive", "0.03"],
-    "D1": ["--active-threshold-m2", "1.0"],
-    "D4": ["--active-threshold-m2", "4.0"],
-    "D9": ["--active-threshold-m2", "9.0"],
+    "base": OLD_MARGIN,
+    "aa0.03": OLD_MARGIN + ["--alpha-active", "0.03"],
+    "aa0.3": OLD_MARGIN + ["--alpha-active", "0.3"],
+    "aa1": OLD_MARGIN + ["--alpha-active", "1.0"],
+    "ai0.03": OLD_MARGIN + ["--alpha-inactive", "0.03"],
+    "D1": OLD_MARGIN + ["--active-threshold-m2", "1.0"],
+    "D4": OLD_MARGIN + ["--active-threshold-m2", "4.0"],
+    "D9": OLD_MARGIN + ["--active-threshold-m2", "9.0"],
     "sm0.05": ["--safety-margin", "0.05"],
     "sm0.2": ["--safety-margin", "0.2"],
-    "dmin0.4": ["--d-min", "0.4"],
-    "H8": ["--horizon", "8"],
+    "dmin0.4": OLD_MARGIN + ["--d-min", "0.4"],
+    "H8": OLD_MARGIN + ["--horizon", "8"],
 }
 
 PROTOCOLS = {
@@ -95,7 +97,7 @@ def table(args, names):
     print("| " + " | ".join(head) + " |")
     print("|" + " --- |" * len(head))
     for name in names:
-        cells = [name, " ".join(GRID[name]) or "(defaults)"]
+        cells = [name, " ".join(GRID[name])]
         for proto in protos:
             t = pooled(args, name, proto)
             width = {"T1": 4, "T1r": 2, "T3": 2, "T4": 2}[proto]

@@ -83,8 +83,9 @@ TEST_CASE("converged joint plans of the benchmark scenarios are certified equili
 }
 
 TEST_CASE("per-pair attraction: the certificate checks the costs actually optimised") {
-  // Three cars on the oval's straight: 0 and 1 side by side 0.35 m apart (inside d_min + margin
-  // = 0.4 m, so with attract_inside_margin = false that pair gets no attraction), 2 ahead.
+  // Three cars on the oval's straight: 0 and 1 side by side 0.35 m apart (above d_min, inside
+  // d_min + safety_margin, so with attract_inside_margin = false that pair gets no attraction),
+  // 2 ahead.
   auto track = track_named("oval");
   const double s0 = track->start_s() + 2.0;
   for (const bool attract : {true, false}) {
@@ -99,6 +100,7 @@ TEST_CASE("per-pair attraction: the certificate checks the costs actually optimi
         setup.agents.push_back(a);
       }
       setup.options.alpha_active = 0.3;
+      setup.options.safety_margin = 0.1;  // 0.35 m: inside 0.4 m, whose margin row can be met
       setup.options.attract_inside_margin = attract;
       auto planner = make_planner(PlannerKind::rapid, setup, 0);
       REQUIRE(planner.ok());

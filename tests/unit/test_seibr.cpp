@@ -28,6 +28,9 @@ RaceSetup two_cars(std::shared_ptr<const Track> track, double alpha_s) {
   setup.agents = {ego, follower};
   setup.options.seibr_alpha_s = alpha_s;
   setup.options.seibr_max_rounds = 10;
+  // The scenarios below are laid out for a 0.1 m margin (the follower 0.45 m behind: just outside
+  // d_min + margin, so its constraint becomes active in the plan, not in the snapshot).
+  setup.options.safety_margin = 0.1;
   return setup;
 }
 

@@ -15,8 +15,11 @@ struct PlannerOptions {
   // of the others is never exactly what they do, and plans that touch d_min exactly (the
   // attraction term pushes them there) dip below it in closed loop (measured: 0.28 m with no
   // margin). 0.1 m: RAPID against SE-IBR on hairpin (seeds 7 and 11, 12 races each) had 14 and 50
-  // collision events with 0.05 m, 2 and 0 with 0.1 m, at equal wins.
-  double safety_margin = 0.1;  // [m]
+  // collision events with 0.05 m, 2 and 0 with 0.1 m, at equal wins. 0.2 m: the sweep of
+  // docs/sweep.md (seeds 11-13, 36 races each): against SE-IBR 0 collision events and 1 ego
+  // off-track step instead of 2 and 7, 21 wins instead of 20; against reactive MPC (quadrotors)
+  // the same 18/18 overtakes and no collision.
+  double safety_margin = 0.2;  // [m]
 
   // Algorithm 1 (adaptive aggressiveness): alpha = alpha_inactive when
   //   sum_i d(x_ego, x_i)^2 > (N - 1) * active_threshold_m2, else alpha_active.
