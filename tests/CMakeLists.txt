@@ -90,3 +90,17 @@ foreach(t test_adapter_parts test_adapter_safety test_adapter_e2e)
 endforeach()
 add_dependencies(test_adapter_e2e rapid rapid_adapter)
 set_tests_properties(test_adapter_e2e PROPERTIES TIMEOUT 600)
+
+# The adapter through ROS (roscore, the rospy stand-in for crazyswarm_server, the real daemon).
+if(RAPID_ADAPTER_ROS)
+  add_executable(test_adapter_ros unit/test_adapter_ros.cpp)
+  target_link_libraries(test_adapter_ros PRIVATE rapid_doctest_main doctest::doctest
+                                                 nlohmann_json::nlohmann_json)
+  target_include_directories(test_adapter_ros PRIVATE ${PROJECT_SOURCE_DIR}/clients/cpp)
+  target_compile_definitions(test_adapter_ros PRIVATE
+    RAPID_CLI="$<TARGET_FILE:rapid>" RAPID_ADAPTER="$<TARGET_FILE:rapid_adapter>"
+    RAPID_STANDIN="${PROJECT_SOURCE_DIR}/hardware_adapter/ros/crazyswarm_standin.py")
+  add_dependencies(test_adapter_ros rapid rapid_adapter)
+  add_test(NAME test_adapter_ros COMMAND test_adapter_ros)
+  set_tests_properties(test_adapter_ros PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+endif()

@@ -23,6 +23,9 @@
 #include "rapid/adapter/control_loop.hpp"
 #include "rapid/adapter/daemon.hpp"
 #include "rapid/adapter/sim.hpp"
+#ifdef RAPID_ADAPTER_HAVE_ROS
+#include "ros/ros_parts.hpp"
+#endif
 
 namespace ra = rapid::adapter;
 namespace rc = rapid::client;
@@ -76,14 +79,25 @@ int run(const ra::AdapterConfig& config) {
       return 2;
     }
   } else {
+#ifdef RAPID_ADAPTER_HAVE_ROS
+    source = std::make_unique<ra::ros_io::RosTfSource>(config.world_frame);
+#else
     spdlog::critical("source {}: this build has no ROS support", config.source);
     return 2;
+#endif
   }
   if (config.sink == "sim") {
     sink = std::make_unique<ra::SimSink>(world.get());
   } else {
+#ifdef RAPID_ADAPTER_HAVE_ROS
+    std::vector<std::string> frames;
+    for (const auto& a : config.agents)
+      if (a.controlled) frames.push_back(a.mocap_frame);
+    sink = std::make_unique<ra::ros_io::CrazyswarmSink>(frames);
+#else
     spdlog::critical("sink {}: this build has no ROS support", config.sink);
     return 2;
+#endif
   }
 
   {
@@ -132,8 +146,17 @@ int emergency(const ra::AdapterConfig& config) {
     spdlog::warn("emergency: no pid file {}", config.pid_file);
   }
   if (config.sink == "crazyswarm-ros") {
+#ifdef RAPID_ADAPTER_HAVE_ROS
+    if (ra::ros_io::call_emergency(1.0)) {
+      spdlog::critical("emergency: /emergency called");
+    } else {
+      spdlog::error("emergency: /emergency did not answer");
+      rc_code = 1;
+    }
+#else
     spdlog::critical("emergency: this build has no ROS support: call rosservice call /emergency");
     rc_code = 1;
+#endif
   }
   return rc_code;
 }
@@ -160,6 +183,19 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string cmd = app.get_subcommands().front()->get_name();
+  const bool uses_ros = config->source == "ros-tf" || config->sink == "crazyswarm-ros";
+  if (uses_ros) {
+#ifdef RAPID_ADAPTER_HAVE_ROS
+    ra::ros_io::init(argc, argv, "rapid_adapter");
+    if (!ra::ros_io::master_up()) {
+      spdlog::critical("no ROS master at $ROS_MASTER_URI (roscore, crazyswarm_server)");
+      return 2;
+    }
+#else
+    spdlog::critical("this build has no ROS support (configure with RAPID_ADAPTER_ROS=ON)");
+    return 2;
+#endif
+  }
   if (cmd == "emergency") return emergency(*config);
   if (cmd == "check") {
     rc::Client client(ra::client_options(*config));

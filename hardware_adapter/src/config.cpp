@@ -144,6 +144,7 @@ std::optional<AdapterConfig> parse_config(const std::string& text, std::string* 
     r.get("source", &c.source);
     r.get("sink", &c.sink);
     r.get("replay_path", &c.replay_path);
+    r.get("world_frame", &c.world_frame);
     r.get("pid_file", &c.pid_file);
     r.get("sim_start", &c.sim_start);
     if (const json* f = r.sub("frame")) {

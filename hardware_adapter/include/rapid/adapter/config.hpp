@@ -65,9 +65,10 @@ struct AdapterConfig {
   SafetyConfig safety;
   std::vector<AgentConfig> agents;
 
-  std::string source = "sim";  // sim | replay | ros-tf
-  std::string sink = "sim";    // sim | crazyswarm-ros
-  std::string replay_path;     // for source "replay": CSV t,frame,x,y,z,yaw
+  std::string source = "sim";         // sim | replay | ros-tf
+  std::string sink = "sim";           // sim | crazyswarm-ros
+  std::string world_frame = "world";  // ros-tf: the mocap world frame of /tf
+  std::string replay_path;            // for source "replay": CSV t,frame,x,y,z,yaw
   SimSourceConfig sim;
   // Start positions [x, y] of the simulated drones (track frame, in agents order); empty: a
   // staggered grid behind the start line. Observed agents' simulated drones hover there.
