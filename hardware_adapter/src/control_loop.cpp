@@ -70,6 +70,21 @@ ControlLoop::ControlLoop(AdapterConfig config, const client::Track& track, Mocap
       controlled_.push_back(std::move(c));
     }
   }
+  // Landing slots spread along the finish line (and 0.25 m past it on an open track).
+  const double n = static_cast<double>(controlled_.size());
+  const auto& fl = track.finish;
+  double dx = 0, dy = 0;
+  if (!track.summary.closed && track.centerline.size() >= 2) {
+    const auto& a = track.centerline[track.centerline.size() - 2];
+    const auto& b = track.centerline.back();
+    const double len = std::hypot(b[0] - a[0], b[1] - a[1]);
+    if (len > 0) dx = 0.25 * (b[0] - a[0]) / len, dy = 0.25 * (b[1] - a[1]) / len;
+  }
+  for (std::size_t k = 0; k < controlled_.size(); ++k) {
+    const double f = (static_cast<double>(k) + 1.0) / (n + 1.0);
+    park_slots_.push_back({fl.left[0] + f * (fl.right[0] - fl.left[0]) + dx,
+                           fl.left[1] + f * (fl.right[1] - fl.left[1]) + dy, config_.altitude_m});
+  }
   spdlog::info("adapter: {} controlled, {} observed, {} Hz, source {}, sink {}", controlled_.size(),
                config_.agents.size() - controlled_.size(), config_.rate_hz, source_->kind(),
                sink_->kind());
@@ -271,20 +286,22 @@ void ControlLoop::race_period(double now) {
   // The snapshot: every agent still racing, at its last pose, stamped with the newest mocap stamp.
   client::PlanRequest req;
   for (const auto& a : config_.agents) {
-    bool done = false;
-    for (const auto& c : controlled_)
-      if (c.id == a.id && c.finished) done = true;
-    if (done) continue;
     const auto& e = estimators_[a.id];
+    bool done = false;  // finished and down: out of the race
+    for (const auto& c : controlled_)
+      if (c.id == a.id && c.finished && e.pose().z < 0.5 * s.z_min) done = true;
+    if (done) continue;
     req.states[a.id] = e.state(a.model);
     req.stamp = std::max(req.stamp, e.pose().stamp);
   }
 
+  bool wanted_plan = false;
   for (auto& c : controlled_) {
     if (c.landing) {
       decisions_.push_back({c.id, Action::land, c.land_reason, "landing", std::nullopt});
       continue;
     }
+    if (!c.park) wanted_plan = true;
     const double age = mocap_age(c.id, now);
     if (age > s.mocap_land_s) {
       land(c, "mocap stale beyond mocap_land_s");
@@ -292,6 +309,16 @@ void ControlLoop::race_period(double now) {
     }
     if (age > s.mocap_hold_s) {
       record(hold(c, "mocap stale", "last pose " + fmt_s(age) + " ago"));
+      continue;
+    }
+    if (c.park) {
+      const Pose& p = estimators_[c.id].pose();
+      const double d = std::hypot(p.x - c.park->x, p.y - c.park->y);
+      if (d < 0.1 || now - c.park_since > 5.0) {
+        land(c, "finished the race");
+      } else {
+        record(follow(c, *c.park, "finished: to its landing slot", fmt::format("{:.2f} m", d)));
+      }
       continue;
     }
     if (obs_hold) {
@@ -362,11 +389,15 @@ void ControlLoop::race_period(double now) {
           closed_track_ ? pr->second.lap >= finish_laps_ : pr->second.s >= finish_s_ - 0.05;
       if (done) {
         c.finished = true;
-        land(c, "finished the race");
+        c.park = park_slots_[static_cast<std::size_t>(&c - controlled_.data())];
+        c.park_since = now;
+        spdlog::info("{} finished the race: to its landing slot ({:.2f}, {:.2f})", c.id, c.park->x,
+                     c.park->y);
       }
     }
   }
 
+  if (!wanted_plan) last_plan_ok_ = now;  // only parking drones: nobody waits for the daemon
   if (now - last_plan_ok_ > s.daemon_land_s) {
     request_land(fmt::format("no usable plan for {} (daemon_land_s)", fmt_s(now - last_plan_ok_)));
     return;

@@ -23,6 +23,7 @@ inline client::Track straight_track() {
     t.w_right.push_back(1.0);
   }
   t.bbox = {0, -1, 20, 1};
+  t.finish = {20, {20, 1}, {20, -1}};
   return t;
 }
 

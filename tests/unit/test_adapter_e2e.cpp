@@ -79,6 +79,11 @@ TEST_CASE("three drones race end to end: sim source and sink, the real daemon") 
     CHECK(h.world.drones().at(id).z < 0.05);  // landed
     CHECK(per_drone[id] > 50);
   }
+  // Each drone landed on its own slot: no two on the same spot.
+  const auto& dr = h.world.drones();
+  for (auto a = dr.begin(); a != dr.end(); ++a)
+    for (auto b = std::next(a); b != dr.end(); ++b)
+      CHECK(std::hypot(a->second.x - b->second.x, a->second.y - b->second.y) > 0.4);
   CHECK(follows > 0.9 * streamed);  // the daemon kept up in nearly every period
   // No collision: the drones (radius 0.15 m) never touched.
   CHECK(h.world.min_pair_distance_flying() > 0.3);

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -204,6 +205,13 @@ TEST_CASE("ROS: the three-drone race end to end") {
     CHECK_MESSAGE(gaps[gaps.size() / 2] == doctest::Approx(0.1).epsilon(0.15), id);
     CHECK_MESSAGE(gaps.back() < 0.4, id);
   }
+  // Landed on separate slots of the finish line.
+  const json& dr = f.summary["drones"];
+  for (const char* a : {"cf1", "cf2"})
+    for (const char* b : {"cf2", "cf3"})
+      if (std::string(a) < b)
+        CHECK(std::hypot(dr[a]["final"][0].get<double>() - dr[b]["final"][0].get<double>(),
+                         dr[a]["final"][1].get<double>() - dr[b]["final"][1].get<double>()) > 0.4);
   const double closest = f.summary["min_pair_flying"].get<double>();
   MESSAGE("closest pair of flying drones " << closest << " m");
   CHECK(closest > 0.3);  // radius 0.15 m each: no contact

@@ -228,7 +228,7 @@ TEST_CASE("an observed agent whose mocap goes stale: hold, then land") {
   CHECK(landed);
 }
 
-TEST_CASE("the race's finish lands the drone") {
+TEST_CASE("the race's finish: the drone flies to its landing slot on the finish line, then lands") {
   FakePlanner fake;
   auto cfg = one_drone_config();
   cfg.sim_start = {{18.5, 0.0}};
@@ -239,4 +239,7 @@ TEST_CASE("the race's finish lands the drone") {
   }
   CHECK(h.loop.finished("cf1"));
   CHECK(h.loop.phase() == Phase::landed);
+  const auto& d = h.world.drones().at("cf1");
+  CHECK(d.x == doctest::Approx(20.25).epsilon(0.01));  // the one drone's slot: mid-line, past it
+  CHECK(std::abs(d.y) < 0.1);
 }

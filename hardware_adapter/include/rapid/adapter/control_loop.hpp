@@ -76,6 +76,10 @@ class ControlLoop {
     std::string id, frame;
     bool landing = false, finished = false;
     std::string land_reason;
+    // After the finish: fly to its own landing slot on the finish line, then land (so no two
+    // drones land on the same spot); stays in the snapshot while airborne, an obstacle to others.
+    std::optional<Vec3> park;
+    double park_since = 0;
     std::optional<Vec3> last_sent;  // track frame: the last waypoint sent, safe by construction
   };
   void ingest(double now);
@@ -94,6 +98,7 @@ class ControlLoop {
   AdapterConfig config_;
   Transform2D frame_;
   Geofence fence_;
+  std::vector<Vec3> park_slots_;  // per controlled drone, track frame
   double finish_s_ = 0;
   int finish_laps_ = 1;
   bool closed_track_ = false;
