@@ -251,3 +251,29 @@ TEST_CASE("ROS: the daemon stops answering: hold (no stale plan), then land") {
   CHECK(f.log.find("land: no usable plan for") != std::string::npos);
   check_landed_cleanly(f);
 }
+
+TEST_CASE("ROS: rapid-adapter emergency calls /emergency at once and stops the adapter") {
+  REQUIRE(daemon().ok());
+  REQUIRE(roscore().pid > 0);
+  int emergency_code = -1;
+  Flight f = fly(
+      "emergency", "{}",
+      [&] {
+        std::this_thread::sleep_for(6s);
+        pid_t p = spawn({RAPID_ADAPTER, "emergency", "--config", g_dir + "/emergency/adapter.json"},
+                        g_dir + "/emergency/emergency.out");
+        wait_exit(p, 20s, &emergency_code);
+      },
+      30s);
+  CHECK(emergency_code == 0);
+  REQUIRE(f.adapter_exited);
+  CHECK(f.adapter_code == 3);  // the adapter's exit status after an emergency stop
+  CHECK(f.log.find("EMERGENCY STOP") != std::string::npos);
+  REQUIRE(f.summary.is_object());
+  CHECK(f.summary["emergency"].get<bool>());
+  for (const char* id : {"cf1", "cf2", "cf3"}) {
+    const auto ev = events(f.summary["drones"][id]);
+    CHECK(std::find(ev.begin(), ev.end(), "emergency") != ev.end());
+    CHECK(std::find(ev.begin(), ev.end(), "land") == ev.end());  // motors off, no landing
+  }
+}
