@@ -139,6 +139,7 @@ void Registry::reload() {
     TrackEntry e;
     e.worker_json = io::track_to_json(*track);
     e.track = std::make_shared<const solver::Track>(std::move(*track));
+    std::lock_guard lock(mutex_);
     tracks_[t.name] = std::move(e);
   }
   const Limits wide = wide_limits();
@@ -148,7 +149,10 @@ void Registry::reload() {
       spdlog::error("stored race {} has a broken definition", rec.id);
       continue;
     }
-    auto def = parse_race_def(*body, wide, [this](const std::string& n) { return track_of(n); });
+    auto def = parse_race_def(*body, wide, [this](const std::string& n) {
+      std::lock_guard lock(mutex_);
+      return track_of(n);
+    });
     if (!def) {
       spdlog::error("stored race {} cannot be rebuilt: {} ({})", rec.id, def.error().message,
                     def.error().field);
@@ -164,12 +168,16 @@ void Registry::reload() {
       spdlog::error("stored race {} cannot be opened: {}", rec.id, ok.error().message);
       continue;
     }
-    races_[rec.id] = race;
-    order_.push_back(rec.id);
+    {
+      // The workers' reader threads (a worker restart) may look races up meanwhile.
+      std::lock_guard lock(mutex_);
+      races_[rec.id] = race;
+      order_.push_back(rec.id);
+    }
     spdlog::info("race {} restored (track {}, {} agents, log {} records; planners start cold)",
                  rec.id, race->def.track, race->def.agents.size(), store_->log_size(rec.id));
   }
-  if (metrics_) metrics_->set_races(static_cast<int>(races_.size()));
+  if (metrics_) metrics_->set_races(race_count());
 }
 
 std::shared_ptr<const solver::Track> Registry::track_of(const std::string& name) const {
@@ -186,8 +194,7 @@ std::shared_ptr<Registry::Race> Registry::find(const std::string& id) const {
 Expected<bool> Registry::open_in_worker(Race& race) {
   std::string track_json;
   {
-    // Called with mutex_ held during reload(), without it elsewhere: tracks_ only grows and its
-    // entries never change, so reading one entry is safe either way.
+    std::lock_guard lock(mutex_);  // an upload may be inserting into tracks_
     const auto it = tracks_.find(race.def.track);
     if (it == tracks_.end()) return api_error(500, "internal", "track vanished");
     track_json = it->second.worker_json;
