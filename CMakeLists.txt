@@ -8,9 +8,18 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(RAPID_BUILD_TESTS "Build the test suite" ON)
 option(RAPID_ASAN "Build with AddressSanitizer and UBSan" OFF)
+option(RAPID_FUZZ "Build the libFuzzer targets (clang; instruments every library)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
+endif()
+
+if(RAPID_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "RAPID_FUZZ needs clang (cmake --preset fuzz)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 if(RAPID_ASAN)
@@ -32,6 +41,10 @@ add_subdirectory(server)
 add_subdirectory(clients/cpp)
 add_subdirectory(hardware_adapter)
 add_subdirectory(apps/rapid)
+
+if(RAPID_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(RAPID_BUILD_TESTS)
   enable_testing()

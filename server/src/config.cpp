@@ -47,6 +47,7 @@ Expected<bool> read_config_json(std::string_view text, ServerConfig* config) {
       x.max_body_bytes = static_cast<std::size_t>(*v);
     }
     set_int("max_track_points", &x.max_track_points, 4);
+    set_pos("max_track_length_m", &x.max_track_length_m);
     set_pos("state_margin_m", &x.state_margin_m);
     set_pos("max_speed", &x.max_speed);
     set_int("queue_per_race", &x.queue_per_race, 1);
@@ -76,6 +77,7 @@ Json limits_json(const Limits& x) {
               {"max_races", x.max_races},
               {"max_body_bytes", x.max_body_bytes},
               {"max_track_points", x.max_track_points},
+              {"max_track_length_m", x.max_track_length_m},
               {"state_margin_m", x.state_margin_m},
               {"max_speed", x.max_speed},
               {"queue_per_race", x.queue_per_race},

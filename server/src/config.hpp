@@ -18,6 +18,9 @@ struct Limits {
   int max_races = 1000;
   std::size_t max_body_bytes = 1u << 20;
   int max_track_points = 20000;
+  // Centerline length (as a polyline through the points) of an uploaded track: building a
+  // track costs time in proportion to it (0.1 m spline knots).
+  double max_track_length_m = 1000.0;
   double state_margin_m = 5.0;  // how far outside the track's bounding box a state may be [m]
   double max_speed = 20.0;      // physical speed limit of a state [m/s]
   int queue_per_race = 8;       // plan requests waiting for one race (429 beyond)

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "rapid/io/track_files.hpp"
@@ -264,6 +265,17 @@ Expected<Json> Registry::upload_track(const std::string& name, const std::string
     return api_error(422, "out_of_range",
                      "more than " + std::to_string(config_.limits.max_track_points) + " points",
                      "points");
+  }
+  double length = 0;
+  for (std::size_t k = 1; k < spec->points.size(); ++k) {
+    length += std::hypot(spec->points[k].x - spec->points[k - 1].x,
+                         spec->points[k].y - spec->points[k - 1].y);
+  }
+  if (!(length <= config_.limits.max_track_length_m)) {
+    return api_error(
+        422, "out_of_range",
+        "the centerline is longer than " + std::to_string(config_.limits.max_track_length_m) + " m",
+        "points");
   }
   spec->name = name;
   auto track = solver::Track::build(std::move(*spec));

@@ -266,3 +266,10 @@ TEST_CASE("SVG: every built-in and test track renders (written to /tmp for a loo
     CHECK(io::write_text_file("/tmp/rapid_track_" + t->name() + ".svg", svg).ok());
   }
 }
+
+TEST_CASE("track JSON: a number beyond a double is a parse error, not an exception") {
+  // nlohmann throws out_of_range (not parse_error) for 1e400; found by fuzz_track_files' seeds.
+  auto r = rapid::io::parse_track_json(R"({"points": [[0, 0, 1, 1e400]]})");
+  REQUIRE_FALSE(r.ok());
+  CHECK(r.error().code == rapid::solver::ErrorCode::parse_error);
+}

@@ -105,13 +105,18 @@ Result<TrackSpec> parse_track_json(std::string_view text) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {
+    // parse_error, and out_of_range for numbers beyond a double (1e400).
     return parse_error(std::string("invalid JSON: ") + e.what());
   }
   if (!j.is_object()) return parse_error("a track file must be a JSON object");
   TrackSpec spec;
   bool have_points = false;
-  for (const auto& [key, val] : j.items()) {
+  for (const auto& item : j.items()) {
+    // Named references, not a structured binding: lambdas may not capture those before C++20's
+    // P1091 (clang 14).
+    const std::string& key = item.key();
+    const nlohmann::json& val = item.value();
     const auto type_error = [&](const char* expected) {
       return parse_error("field '" + key + "' must be " + expected + ", got " + val.type_name(),
                          key);
