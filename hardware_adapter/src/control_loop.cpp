@@ -389,7 +389,23 @@ void ControlLoop::race_period(double now) {
           closed_track_ ? pr->second.lap >= finish_laps_ : pr->second.s >= finish_s_ - 0.05;
       if (done) {
         c.finished = true;
-        c.park = park_slots_[static_cast<std::size_t>(&c - controlled_.data())];
+        // The free slot nearest to where the drone crossed, not the one of its index: drones
+        // finishing together then do not fly across each other's path to their slots (a
+        // collision seen in the ROS end-to-end race).
+        const Pose& at = estimators_[c.id].pose();
+        std::optional<Vec3> best;
+        for (const auto& slot : park_slots_) {
+          bool taken = false;
+          for (const auto& o : controlled_) {
+            if (&o != &c && o.park && o.park->x == slot.x && o.park->y == slot.y) taken = true;
+          }
+          if (taken) continue;
+          if (!best || std::hypot(slot.x - at.x, slot.y - at.y) <
+                           std::hypot(best->x - at.x, best->y - at.y)) {
+            best = slot;
+          }
+        }
+        c.park = best ? *best : park_slots_[static_cast<std::size_t>(&c - controlled_.data())];
         c.park_since = now;
         spdlog::info("{} finished the race: to its landing slot ({:.2f}, {:.2f})", c.id, c.park->x,
                      c.park->y);
