@@ -89,6 +89,17 @@ Json limits_json(const Limits& x) {
               {"max_sim_steps", x.max_sim_steps}};
 }
 
+Limits unlimited_definitions() {
+  Limits l;
+  l.max_agents = 1 << 20;
+  l.max_horizon = 1 << 20;
+  l.min_dt = 0;
+  l.max_dt = 1e9;
+  l.max_speed = 1e9;
+  l.max_sim_steps = 1 << 30;
+  return l;
+}
+
 std::string default_state_dir() {
   if (const char* xdg = std::getenv("XDG_STATE_HOME"); xdg && *xdg) {
     return std::string(xdg) + "/rapid";

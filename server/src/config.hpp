@@ -45,6 +45,9 @@ struct ServerConfig {
 // Reads a config file's JSON into `config` (fields present override); errors name the field.
 Expected<bool> read_config_json(std::string_view text, ServerConfig* config);
 Json limits_json(const Limits& limits);
+// Limits that accept any race definition the solver accepts: for definitions the daemon checked
+// against its own limits already (stored races reloaded, races opened in a worker).
+Limits unlimited_definitions();
 std::string default_state_dir();
 
 }  // namespace rapid::server

@@ -49,17 +49,6 @@ std::string media_type(const std::string& content_type) {
   return t;
 }
 
-Limits wide_limits() {
-  Limits l;
-  l.max_agents = 1 << 20;
-  l.max_horizon = 1 << 20;
-  l.min_dt = 0;
-  l.max_dt = 1e9;
-  l.max_speed = 1e9;
-  l.max_sim_steps = 1 << 30;
-  return l;
-}
-
 }  // namespace
 
 struct Registry::Race {
@@ -143,7 +132,7 @@ void Registry::reload() {
     std::lock_guard lock(mutex_);
     tracks_[t.name] = std::move(e);
   }
-  const Limits wide = wide_limits();
+  const Limits wide = unlimited_definitions();
   for (const auto& rec : store_->races(&error)) {
     auto body = parse_json_body(rec.definition);
     if (!body) {

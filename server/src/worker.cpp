@@ -136,13 +136,7 @@ class Worker {
       track_it =
           tracks_.emplace(name, std::make_shared<const solver::Track>(std::move(*track))).first;
     }
-    Limits wide;  // the daemon validated against its limits already
-    wide.max_agents = 1 << 20;
-    wide.max_horizon = 1 << 20;
-    wide.min_dt = 0;
-    wide.max_dt = 1e9;
-    wide.max_speed = 1e9;
-    wide.max_sim_steps = 1 << 30;
+    const Limits wide = unlimited_definitions();  // the daemon checked its own limits already
     const auto track = track_it->second;
     auto def =
         parse_race_def(header.at("definition"), wide, [&](const std::string&) { return track; });
