@@ -2,7 +2,7 @@
 # strings: no solver, JSON, HTTP or logging dependency.
 find_package(SQLite3 REQUIRED)
 
-add_library(rapid_store src/store.cpp)
+add_library(rapid_store src/store.cpp src/journal.cpp)
 add_library(rapid::store ALIAS rapid_store)
 target_include_directories(rapid_store PUBLIC include)
 target_link_libraries(rapid_store PRIVATE SQLite::SQLite3 Threads::Threads)

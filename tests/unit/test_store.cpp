@@ -461,3 +461,191 @@ TEST_CASE("many WAL cycles: the checkpointer keeps the WAL bounded and the log w
   for (int k = 1; k <= kRecords; k += 997) CHECK(log[k - 1].body == body_for(3, k, 4000));
   CHECK(log.back().body == body_for(3, kRecords, 4000));
 }
+
+namespace {
+
+// Runs `writer(store)` in a child process on `dir` with a fold interval of an hour (so its
+// appends stay in the journal unless the writer reads or clears), then kills it with SIGKILL once
+// it has reported ready: what the store must recover from the journal alone.
+template <class F>
+void crash_after(const std::string& dir, F writer) {
+  int fds[2];
+  REQUIRE(pipe(fds) == 0);
+  const pid_t child = fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {
+    close(fds[0]);
+    StoreOptions options;
+    options.journal_fold_interval_ms = 3'600'000;
+    auto store = Store::open(dir, nullptr, options);
+    if (!store) _exit(2);
+    if (!writer(*store)) _exit(3);
+    const char ready = 'r';
+    if (write(fds[1], &ready, 1) != 1) _exit(4);
+    pause();
+    _exit(5);
+  }
+  close(fds[1]);
+  char ready = 0;
+  const bool reported = read(fds[0], &ready, 1) == 1;
+  close(fds[0]);
+  kill(child, SIGKILL);
+  int status = 0;
+  REQUIRE(waitpid(child, &status, 0) == child);
+  REQUIRE(reported);
+  REQUIRE(WIFSIGNALED(status));
+}
+
+fs::path journal_file(const TempDir& tmp, int k) {
+  return tmp.path / ("rapid.journal." + std::to_string(k));
+}
+
+}  // namespace
+
+TEST_CASE("journal: appends not yet in SQLite survive kill -9; a clean close empties it") {
+  TempDir tmp;
+  std::string error;
+  {
+    auto store = open_ok(tmp.str());
+    REQUIRE(store->put_race({"a", "{}", 0}, &error));
+    REQUIRE(store->put_race({"b", "{}", 0}, &error));
+    REQUIRE(store->append_log("a", "plan", body_for(1, 1), &error) == 1);
+  }
+  CHECK(fs::file_size(journal_file(tmp, 0)) == 0);
+  CHECK(fs::file_size(journal_file(tmp, 1)) == 0);
+
+  crash_after(tmp.str(), [](Store& s) {
+    for (std::int64_t k = 2; k <= 40; ++k) {
+      if (s.append_log("a", "plan", body_for(1, k)) != k) return false;
+      if (s.append_log("b", "sim_step", body_for(2, k - 1)) != k - 1) return false;
+    }
+    return true;
+  });
+  // Nothing was folded: the records are in the journal only.
+  CHECK(fs::file_size(journal_file(tmp, 0)) + fs::file_size(journal_file(tmp, 1)) > 78 * 64);
+
+  auto store = open_ok(tmp.str());
+  CHECK(store->integrity_check() == "ok");
+  const auto a = read_all(*store, "a");
+  const auto b = read_all(*store, "b");
+  REQUIRE(a.size() == 40);
+  REQUIRE(b.size() == 39);
+  for (std::int64_t k = 1; k <= 40; ++k) CHECK(a[k - 1].body == body_for(1, k));
+  for (std::int64_t k = 1; k <= 39; ++k) {
+    CHECK(b[k - 1].kind == "sim_step");
+    CHECK(b[k - 1].body == body_for(2, k));
+  }
+  CHECK(store->append_log("a", "plan", "{}", &error) == 41);
+  // Replayed into SQLite at open: the journal starts empty again.
+  CHECK(fs::file_size(journal_file(tmp, 0)) + fs::file_size(journal_file(tmp, 1)) < 200);
+}
+
+TEST_CASE("journal: a torn or damaged tail is dropped, the records before it kept") {
+  TempDir tmp;
+  std::string error;
+  {
+    auto store = open_ok(tmp.str());
+    REQUIRE(store->put_race({"r", "{}", 0}, &error));
+  }
+  crash_after(tmp.str(), [](Store& s) {
+    for (std::int64_t k = 1; k <= 10; ++k) {
+      if (s.append_log("r", "plan", body_for(5, k)) != k) return false;
+    }
+    return true;
+  });
+  const fs::path file = journal_file(tmp, 0);  // the first file is the active one at open
+  const auto size = fs::file_size(file);
+  REQUIRE(size > 0);
+  SUBCASE("a torn last record (the write cut short)") {
+    fs::resize_file(file, size - 7);
+    auto store = open_ok(tmp.str());
+    const auto log = read_all(*store, "r");
+    REQUIRE(log.size() == 9);
+    CHECK(log.back().body == body_for(5, 9));
+    CHECK(store->append_log("r", "plan", body_for(5, 10), &error) == 10);
+  }
+  SUBCASE("a flipped byte in the last record's body (CRC)") {
+    {
+      std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+      f.seekp(static_cast<std::streamoff>(size - 3));
+      f.put('#');
+    }
+    auto store = open_ok(tmp.str());
+    const auto log = read_all(*store, "r");
+    REQUIRE(log.size() == 9);
+    for (std::int64_t k = 1; k <= 9; ++k) CHECK(log[k - 1].body == body_for(5, k));
+  }
+  SUBCASE("garbage appended after the last record") {
+    {
+      std::ofstream f(file, std::ios::app | std::ios::binary);
+      f << "RJL1 and then nonsense that is no record at all";
+    }
+    auto store = open_ok(tmp.str());
+    CHECK(read_all(*store, "r").size() == 10);
+    CHECK(store->append_log("r", "plan", "{}", &error) == 11);
+    store.reset();
+    store = open_ok(tmp.str());
+    CHECK(read_all(*store, "r").size() == 11);
+  }
+}
+
+TEST_CASE("journal: a cleared or deleted log does not come back from it after kill -9") {
+  TempDir tmp;
+  std::string error;
+  {
+    auto store = open_ok(tmp.str());
+    REQUIRE(store->put_race({"c", "{}", 0}, &error));
+    REQUIRE(store->put_race({"d", "{}", 0}, &error));
+  }
+  crash_after(tmp.str(), [](Store& s) {
+    for (std::int64_t k = 1; k <= 5; ++k) {
+      if (s.append_log("c", "plan", body_for(8, k)) != k) return false;
+      if (s.append_log("d", "plan", body_for(9, k)) != k) return false;
+    }
+    if (!s.clear_log("c") || !s.delete_race("d")) return false;
+    // A new race may take d's key (pos); old records of d must not land in its log.
+    if (!s.put_race({"e", "{}", 0}, nullptr)) return false;
+    return s.append_log("c", "plan", body_for(80, 1)) == 1 &&
+           s.append_log("c", "plan", body_for(80, 2)) == 2 &&
+           s.append_log("e", "plan", body_for(90, 1)) == 1;
+  });
+  auto store = open_ok(tmp.str());
+  const auto c = read_all(*store, "c");
+  REQUIRE(c.size() == 2);
+  CHECK(c[0].body == body_for(80, 1));
+  CHECK(c[1].body == body_for(80, 2));
+  CHECK(store->log_size("d") == 0);
+  CHECK_FALSE(store->race("d").has_value());
+  const auto e = read_all(*store, "e");
+  REQUIRE(e.size() == 1);
+  CHECK(e[0].body == body_for(90, 1));
+}
+
+TEST_CASE("journal: a read sees every record appended before it, folded or not") {
+  TempDir tmp;
+  StoreOptions options;
+  options.journal_fold_interval_ms = 3'600'000;
+  auto store = open_ok(tmp.str(), options);
+  std::string error;
+  REQUIRE(store->put_race({"r", "{}", 0}, &error));
+  for (std::int64_t k = 1; k <= 3000; ++k) {  // past the 1024-record batch, and not
+    REQUIRE(store->append_log("r", "plan", body_for(4, k), &error) == k);
+    if (k % 1000 == 7) {
+      const auto log = read_all(*store, "r", k - 2);
+      REQUIRE(log.size() == 3);
+      CHECK(log.back().body == body_for(4, k));
+    }
+  }
+  CHECK(store->log_size("r") == 3000);
+  CHECK(read_all(*store, "r").size() == 3000);
+}
+
+TEST_CASE("one store per directory: a second open is refused while the first is open") {
+  TempDir tmp;
+  auto first = open_ok(tmp.str());
+  std::string error;
+  CHECK(Store::open(tmp.str(), &error) == nullptr);
+  CHECK(error.find("in use by another process") != std::string::npos);
+  first.reset();
+  CHECK(open_ok(tmp.str()) != nullptr);
+}

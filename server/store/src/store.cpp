@@ -3,12 +3,16 @@
 #include <sqlite3.h>
 
 #include <algorithm>
+#include <chrono>
 #include <condition_variable>
 #include <filesystem>
 #include <limits>
 #include <mutex>
 #include <system_error>
 #include <thread>
+#include <unordered_map>
+
+#include "journal.hpp"
 
 namespace rapid::store {
 namespace {
@@ -41,15 +45,11 @@ CREATE TABLE log(
 };
 static_assert(std::size(kMigrations) == kSchemaVersion);
 
-// One statement that reads the race's last seq and inserts the next one: atomic even if another
-// process writes the same file, and a single B-tree probe plus the insert.
-constexpr const char* kAppendSql = R"sql(
-INSERT INTO log(race_pos, seq, kind, body)
-SELECT pos, last + 1, ?2, ?3 FROM (
-  SELECT r.pos AS pos, COALESCE((SELECT MAX(seq) FROM log WHERE race_pos = r.pos), 0) AS last
-  FROM races r WHERE r.id = ?1)
-WHERE last < ?4
-RETURNING seq)sql";
+// The journal's records reach SQLite in batches (journal.hpp): every fold interval, or as soon as
+// kFoldBatch records wait. Beyond kMaxPending unfolded records (SQLite failing for a long time)
+// appends are refused with the fold's error rather than holding ever more in memory.
+constexpr std::size_t kFoldBatch = 1024;
+constexpr std::size_t kMaxPending = 200'000;
 
 constexpr std::int64_t kReadChunk = 256;  // records copied per lock hold in read_log
 
@@ -106,6 +106,7 @@ std::string StoreOptions::validate() const {
   std::string out;
   if (max_log_records_per_race < 1) out += "max_log_records_per_race: must be >= 1\n";
   if (busy_timeout_ms < 0) out += "busy_timeout_ms: must be >= 0\n";
+  if (journal_fold_interval_ms < 1) out += "journal_fold_interval_ms: must be >= 1\n";
   return out;
 }
 
@@ -126,8 +127,9 @@ struct Store::Impl {
   sqlite3_stmt* select_races = nullptr;
   sqlite3_stmt* delete_race_log = nullptr;
   sqlite3_stmt* delete_race = nullptr;
-  sqlite3_stmt* append = nullptr;
-  sqlite3_stmt* log_size = nullptr;
+  sqlite3_stmt* select_race_pos = nullptr;
+  sqlite3_stmt* select_logs = nullptr;
+  sqlite3_stmt* insert_log = nullptr;
   sqlite3_stmt* read_log = nullptr;
   sqlite3_stmt* begin = nullptr;
   sqlite3_stmt* commit = nullptr;
@@ -141,7 +143,35 @@ struct Store::Impl {
   bool checkpoint_wanted = false;
   bool stopping = false;
 
+  // The log journal (journal.hpp) and what the store knows of every race's log. Lock order:
+  // fold_mutex, then journal_mutex, then mutex.
+  struct LogState {
+    std::int64_t pos = 0;   // races.pos
+    std::int64_t last = 0;  // its last seq, in SQLite or the journal
+  };
+  std::mutex fold_mutex;     // one fold at a time
+  std::mutex journal_mutex;  // guards journal, logs, pending, fold_error and folder_stopping
+  std::unique_ptr<Journal> journal;
+  std::unordered_map<std::string, LogState> logs;  // by race id
+  std::vector<JournalRecord> pending;              // in the journal, not yet in SQLite
+  std::string fold_error;                          // the last failed fold's, "" after a success
+  std::thread folder;
+  std::condition_variable fold_cv;
+  bool folder_stopping = false;
+
   ~Impl() {
+    if (folder.joinable()) {
+      {
+        std::lock_guard lock(journal_mutex);
+        folder_stopping = true;
+      }
+      fold_cv.notify_one();
+      folder.join();
+    }
+    if (journal) {
+      std::lock_guard lock(fold_mutex);
+      fold(nullptr, nullptr);  // what is left stays in the journal if this fails
+    }
     if (checkpointer.joinable()) {
       {
         std::lock_guard lock(checkpoint_mutex);
@@ -212,9 +242,134 @@ struct Store::Impl {
   }
 
   std::vector<sqlite3_stmt*> statements() const {
-    return {insert_track, upsert_track, select_track, select_tracks,   delete_track, insert_race,
-            upsert_race,  select_race,  select_races, delete_race_log, delete_race,  append,
-            log_size,     read_log,     begin,        commit,          rollback};
+    return {insert_track,    upsert_track, select_track, select_tracks,   delete_track, insert_race,
+            upsert_race,     select_race,  select_races, delete_race_log, delete_race,  insert_log,
+            select_race_pos, select_logs,  read_log,     begin,           commit,       rollback};
+  }
+
+  // Moves the pending records into SQLite in one transaction, then empties the journal files
+  // whose records are all there. The caller holds fold_mutex, and journal_mutex iff `held` (then
+  // appends wait for the whole fold; otherwise only for the moments the batch is taken and
+  // settled). On failure the batch stays pending (and in the journal) for the next fold.
+  bool fold(std::unique_lock<std::mutex>* held, std::string* error) {
+    std::vector<JournalRecord> batch;
+    {
+      std::unique_lock<std::mutex> own;
+      if (!held) own = std::unique_lock(journal_mutex);
+      if (pending.empty()) {
+        journal->truncate_folded();
+        return true;
+      }
+      batch.swap(pending);
+      journal->switch_if_empty();  // appends meanwhile go to the other file, if it is free
+    }
+    std::string why;
+    bool ok;
+    {
+      std::lock_guard lock(mutex);
+      ok = transaction(&why, [&] {
+        for (const JournalRecord& r : batch) {
+          StatementUse use(insert_log);
+          sqlite3_bind_int64(insert_log, 1, r.pos);
+          sqlite3_bind_int64(insert_log, 2, r.seq);
+          bind_text(insert_log, 3, r.kind);
+          bind_text(insert_log, 4, r.body);
+          if (sqlite3_step(insert_log) != SQLITE_DONE) {
+            why = failure("moving log records from the journal into SQLite");
+            return false;
+          }
+        }
+        return true;
+      });
+    }
+    std::unique_lock<std::mutex> own;
+    if (!held) own = std::unique_lock(journal_mutex);
+    if (!ok) {
+      fold_error = why;
+      set_error(error, why);
+      pending.insert(pending.begin(), std::make_move_iterator(batch.begin()),
+                     std::make_move_iterator(batch.end()));
+      return false;
+    }
+    fold_error.clear();
+    for (const JournalRecord& r : batch) journal->mark_folded(r.file, 1);
+    journal->truncate_folded();
+    return true;
+  }
+
+  void run_folder() {
+    std::unique_lock lock(journal_mutex);
+    while (!folder_stopping) {
+      fold_cv.wait_for(lock, std::chrono::milliseconds(options.journal_fold_interval_ms),
+                       [&] { return folder_stopping || pending.size() >= kFoldBatch; });
+      if (folder_stopping || pending.empty()) continue;
+      lock.unlock();
+      {
+        std::lock_guard fold_lock(fold_mutex);
+        fold(nullptr, nullptr);  // a failure is kept in fold_error and retried
+      }
+      lock.lock();
+    }
+  }
+
+  // Folds everything and empties the journal, holding the journal: a clear or delete that
+  // follows cannot be undone by old records read back at the next open. Caller holds fold_mutex.
+  bool drain(std::unique_lock<std::mutex>& journal_lock, std::string* error) {
+    if (!fold(&journal_lock, error)) return false;
+    if (!journal->empty()) {
+      set_error(error, path + ": cannot empty the log journal (truncate failed)");
+      return false;
+    }
+    return true;
+  }
+
+  // Every race's pos and last seq from SQLite (at open).
+  bool load_logs(std::string* error) {
+    StatementUse use(select_logs);
+    int rc;
+    while ((rc = sqlite3_step(select_logs)) == SQLITE_ROW) {
+      logs[std::string(column_text(select_logs, 0))] =
+          LogState{sqlite3_column_int64(select_logs, 1), sqlite3_column_int64(select_logs, 2)};
+    }
+    if (rc != SQLITE_DONE) {
+      set_error(error, failure("reading the races' logs"));
+      return false;
+    }
+    return true;
+  }
+
+  // Puts the records read back from the journal at open into SQLite: those that continue their
+  // race's log (the others are in SQLite already, or belong to no race), then empties it.
+  bool replay(std::vector<JournalRecord>& recovered, std::string* error) {
+    if (recovered.empty()) {
+      journal->truncate_all();
+      return true;
+    }
+    std::unordered_map<std::int64_t, LogState*> by_pos;
+    for (auto& [id, state] : logs) by_pos[state.pos] = &state;
+    std::stable_sort(recovered.begin(), recovered.end(),
+                     [](const JournalRecord& a, const JournalRecord& b) {
+                       return a.pos != b.pos ? a.pos < b.pos : a.seq < b.seq;
+                     });
+    const bool ok = transaction(error, [&] {
+      for (const JournalRecord& r : recovered) {
+        const auto it = by_pos.find(r.pos);
+        if (it == by_pos.end() || r.seq != it->second->last + 1) continue;
+        StatementUse use(insert_log);
+        sqlite3_bind_int64(insert_log, 1, r.pos);
+        sqlite3_bind_int64(insert_log, 2, r.seq);
+        bind_text(insert_log, 3, r.kind);
+        bind_text(insert_log, 4, r.body);
+        if (sqlite3_step(insert_log) != SQLITE_DONE) {
+          set_error(error, failure("replaying the log journal"));
+          return false;
+        }
+        it->second->last = r.seq;
+      }
+      return true;
+    });
+    if (ok) journal->truncate_all();
+    return ok;
   }
 
   std::string failure(std::string_view what) const {
@@ -281,11 +436,13 @@ struct Store::Impl {
            prepare("DELETE FROM log WHERE race_pos = (SELECT pos FROM races WHERE id = ?1)",
                    &delete_race_log, error) &&
            prepare("DELETE FROM races WHERE id = ?1", &delete_race, error) &&
-           prepare(kAppendSql, &append, error) &&
+           prepare("SELECT pos FROM races WHERE id = ?1", &select_race_pos, error) &&
            prepare(
-               "SELECT EXISTS(SELECT 1 FROM races WHERE id = ?1), COALESCE((SELECT MAX(seq) "
-               "FROM log WHERE race_pos = (SELECT pos FROM races WHERE id = ?1)), 0)",
-               &log_size, error) &&
+               "SELECT r.id, r.pos, COALESCE((SELECT MAX(seq) FROM log WHERE race_pos = r.pos), "
+               "0) FROM races r",
+               &select_logs, error) &&
+           prepare("INSERT INTO log(race_pos, seq, kind, body) VALUES(?1, ?2, ?3, ?4)", &insert_log,
+                   error) &&
            prepare(
                "SELECT seq, kind, body FROM log WHERE race_pos = (SELECT pos FROM races "
                "WHERE id = ?1) AND seq >= ?2 ORDER BY seq LIMIT ?3",
@@ -374,6 +531,10 @@ struct Store::Impl {
     // The version check is the first read: a file that is not a database fails here.
     std::int64_t version = 0;
     if (!check_version(&version, error)) return false;
+    // The journal's lock also keeps a second store off the file from here on.
+    std::vector<JournalRecord> recovered;
+    journal = Journal::open(std::filesystem::path(path).parent_path().string(), &recovered, error);
+    if (!journal) return false;
 
     sqlite3_stmt* s = nullptr;
     if (sqlite3_prepare_v2(db, "PRAGMA journal_mode = WAL", -1, &s, nullptr) != SQLITE_OK) {
@@ -389,23 +550,11 @@ struct Store::Impl {
     // journal_size_limit: a WAL that a burst grew is truncated back when it restarts.
     if (!exec("PRAGMA synchronous = NORMAL", error) || !exec("PRAGMA foreign_keys = ON", error) ||
         !exec("PRAGMA journal_size_limit = 67108864", error) || !migrate(error) ||
-        !prepare_all(error)) {
+        !prepare_all(error) || !load_logs(error) || !replay(recovered, error)) {
       return false;
     }
     start_checkpointer();
-    return true;
-  }
-
-  // Reads a race's existence and log size; false on failure.
-  bool race_log_size(const std::string& id, bool* exists, std::int64_t* size, std::string* error) {
-    StatementUse use(log_size);
-    bind_text(log_size, 1, id);
-    if (sqlite3_step(log_size) != SQLITE_ROW) {
-      set_error(error, failure("reading the log of race '" + id + "'"));
-      return false;
-    }
-    *exists = sqlite3_column_int64(log_size, 0) != 0;
-    *size = sqlite3_column_int64(log_size, 1);
+    folder = std::thread([this] { run_folder(); });
     return true;
   }
 };
@@ -501,17 +650,30 @@ bool Store::delete_track(const std::string& name, std::string* error) {
 // races
 
 bool Store::put_race(const RaceRecord& race, std::string* error, OnConflict on_conflict) {
+  std::lock_guard journal_lock(impl_->journal_mutex);  // the race's log state changes with it
   std::lock_guard lock(impl_->mutex);
   sqlite3_stmt* s = on_conflict == OnConflict::kReplace ? impl_->upsert_race : impl_->insert_race;
-  StatementUse use(s);
-  bind_text(s, 1, race.id);
-  bind_text(s, 2, race.definition);
-  sqlite3_bind_int64(s, 3, race.created_ms);
-  const int rc = sqlite3_step(s);
-  if (rc == SQLITE_DONE) return true;
-  set_error(error, is_unique_violation(rc) ? "race '" + race.id + "' exists"
-                                           : impl_->failure("storing race '" + race.id + "'"));
-  return false;
+  {
+    StatementUse use(s);
+    bind_text(s, 1, race.id);
+    bind_text(s, 2, race.definition);
+    sqlite3_bind_int64(s, 3, race.created_ms);
+    const int rc = sqlite3_step(s);
+    if (rc != SQLITE_DONE) {
+      set_error(error, is_unique_violation(rc) ? "race '" + race.id + "' exists"
+                                               : impl_->failure("storing race '" + race.id + "'"));
+      return false;
+    }
+  }
+  if (impl_->logs.count(race.id) != 0) return true;  // replaced: same pos, same log
+  StatementUse use(impl_->select_race_pos);
+  bind_text(impl_->select_race_pos, 1, race.id);
+  if (sqlite3_step(impl_->select_race_pos) != SQLITE_ROW) {
+    set_error(error, impl_->failure("reading back race '" + race.id + "'"));
+    return false;
+  }
+  impl_->logs[race.id] = Impl::LogState{sqlite3_column_int64(impl_->select_race_pos, 0), 0};
+  return true;
 }
 
 std::optional<RaceRecord> Store::race(const std::string& id, std::string* error) {
@@ -535,6 +697,10 @@ std::vector<RaceRecord> Store::races(std::string* error) {
 }
 
 bool Store::delete_race(const std::string& id, std::string* error) {
+  std::lock_guard fold_lock(impl_->fold_mutex);
+  std::unique_lock journal_lock(impl_->journal_mutex);
+  // Its records leave the journal first: none may come back at the next open.
+  if (!impl_->drain(journal_lock, error)) return false;
   std::lock_guard lock(impl_->mutex);
   bool found = false;
   const bool ok = impl_->transaction(error, [&] {
@@ -549,6 +715,7 @@ bool Store::delete_race(const std::string& id, std::string* error) {
     found = sqlite3_changes(impl_->db) > 0;  // rows of the last statement: the race itself
     return true;
   });
+  if (ok) impl_->logs.erase(id);
   return ok && found;
 }
 
@@ -557,41 +724,36 @@ bool Store::delete_race(const std::string& id, std::string* error) {
 
 std::int64_t Store::append_log(const std::string& race_id, std::string_view kind,
                                std::string_view body, std::string* error) {
-  std::lock_guard lock(impl_->mutex);
-  std::int64_t seq = 0;
-  {
-    sqlite3_stmt* s = impl_->append;
-    StatementUse use(s);
-    bind_text(s, 1, race_id);
-    bind_text(s, 2, kind);
-    bind_text(s, 3, body);
-    sqlite3_bind_int64(s, 4, impl_->options.max_log_records_per_race);
-    int rc = sqlite3_step(s);
-    if (rc == SQLITE_ROW) {
-      seq = sqlite3_column_int64(s, 0);
-      rc = sqlite3_step(s);  // to completion: in autocommit mode this commits
-    }
-    if (rc != SQLITE_DONE) {
-      set_error(error, impl_->failure("appending to the log of race '" + race_id + "'"));
-      return 0;
-    }
-    if (seq > 0) return seq;
+  std::lock_guard lock(impl_->journal_mutex);
+  const auto it = impl_->logs.find(race_id);
+  if (it == impl_->logs.end()) {
+    set_error(error, "race '" + race_id + "' does not exist");
+    return 0;
   }
-  // Nothing inserted: say why (the cold path).
-  bool exists = false;
-  std::int64_t size = 0;
-  if (!impl_->race_log_size(race_id, &exists, &size, error)) return 0;
-  set_error(error, !exists ? "race '" + race_id + "' does not exist"
-                           : "the log of race '" + race_id + "' is full (" + std::to_string(size) +
-                                 " records, StoreOptions::max_log_records_per_race): clear it");
-  return 0;
+  Impl::LogState& log = it->second;
+  if (log.last >= impl_->options.max_log_records_per_race) {
+    set_error(error, "the log of race '" + race_id + "' is full (" + std::to_string(log.last) +
+                         " records, StoreOptions::max_log_records_per_race): clear it");
+    return 0;
+  }
+  if (impl_->pending.size() >= kMaxPending) {
+    set_error(error, impl_->path + ": " + std::to_string(impl_->pending.size()) +
+                         " log records could not be moved into SQLite: " + impl_->fold_error);
+    return 0;
+  }
+  const std::int64_t seq = log.last + 1;
+  const int file = impl_->journal->append(log.pos, seq, kind, body, error);
+  if (file < 0) return 0;
+  log.last = seq;
+  impl_->pending.push_back(JournalRecord{log.pos, seq, std::string(kind), std::string(body), file});
+  if (impl_->pending.size() == kFoldBatch) impl_->fold_cv.notify_one();
+  return seq;
 }
 
-std::int64_t Store::log_size(const std::string& race_id, std::string* error) {
-  std::lock_guard lock(impl_->mutex);
-  bool exists = false;
-  std::int64_t size = 0;
-  return impl_->race_log_size(race_id, &exists, &size, error) ? size : -1;
+std::int64_t Store::log_size(const std::string& race_id, std::string* /*error*/) {
+  std::lock_guard lock(impl_->journal_mutex);
+  const auto it = impl_->logs.find(race_id);
+  return it == impl_->logs.end() ? 0 : it->second.last;
 }
 
 bool Store::read_log(const std::string& race_id, std::int64_t from_seq, std::int64_t limit,
@@ -600,6 +762,11 @@ bool Store::read_log(const std::string& race_id, std::int64_t from_seq, std::int
     std::int64_t seq;
     std::string kind, body;
   };
+  {
+    // Whatever was appended before this call is in SQLite after this fold.
+    std::lock_guard fold_lock(impl_->fold_mutex);
+    if (!impl_->fold(nullptr, error)) return false;
+  }
   std::vector<Row> rows;
   std::int64_t remaining = limit < 0 ? std::numeric_limits<std::int64_t>::max() : limit;
   std::int64_t next = std::max<std::int64_t>(from_seq, 1);
@@ -637,6 +804,12 @@ bool Store::read_log(const std::string& race_id, std::int64_t from_seq, std::int
 }
 
 bool Store::clear_log(const std::string& race_id, std::string* error) {
+  std::lock_guard fold_lock(impl_->fold_mutex);
+  std::unique_lock journal_lock(impl_->journal_mutex);
+  const auto it = impl_->logs.find(race_id);
+  if (it == impl_->logs.end()) return false;
+  // Its records leave the journal first: none may come back at the next open.
+  if (!impl_->drain(journal_lock, error)) return false;
   std::lock_guard lock(impl_->mutex);
   StatementUse use(impl_->delete_race_log);
   bind_text(use.get(), 1, race_id);
@@ -644,9 +817,8 @@ bool Store::clear_log(const std::string& race_id, std::string* error) {
     set_error(error, impl_->failure("clearing the log of race '" + race_id + "'"));
     return false;
   }
-  bool exists = false;
-  std::int64_t size = 0;
-  return impl_->race_log_size(race_id, &exists, &size, error) && exists;
+  it->second.last = 0;
+  return true;
 }
 
 std::string Store::integrity_check() {
