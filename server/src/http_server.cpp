@@ -69,6 +69,25 @@ bool url_decode(std::string_view in, std::string* out, bool plus_is_space) {
   return true;
 }
 
+// The request target as logged: a `token` query parameter's value (browsers' WebSocket
+// credential) is replaced by "***", so no credential reaches a log file.
+std::string loggable_target(std::string_view target) {
+  std::string out(target);
+  const std::size_t q = out.find('?');
+  if (q == std::string::npos) return out;
+  std::size_t at = q + 1;
+  while (at < out.size()) {
+    std::size_t end = out.find('&', at);
+    if (end == std::string::npos) end = out.size();
+    if (out.compare(at, 6, "token=") == 0 && end > at + 6) {
+      out.replace(at + 6, end - at - 6, "***");
+      end = at + 9;
+    }
+    at = end + 1;
+  }
+  return out;
+}
+
 bool split_target(std::string_view target, HttpRequest* r) {
   const auto q = target.find('?');
   if (!url_decode(target.substr(0, q), &r->path, false)) return false;
@@ -523,10 +542,10 @@ struct HttpServer::Impl {
           response.status == 200 &&
           (request.path.size() > 5 && request.path.rfind("/plan") == request.path.size() - 5);
       if (quiet || request.path == "/metrics" || request.path == "/healthz") {
-        spdlog::debug("{} {} -> {} ({:.2f} ms)", request.method, std::string(req.target()),
+        spdlog::debug("{} {} -> {} ({:.2f} ms)", request.method, loggable_target(req.target()),
                       response.status, ms);
       } else {
-        spdlog::info("{} {} -> {} ({:.2f} ms)", request.method, std::string(req.target()),
+        spdlog::info("{} {} -> {} ({:.2f} ms)", request.method, loggable_target(req.target()),
                      response.status, ms);
       }
       if (request.method == "HEAD") response.body.clear();

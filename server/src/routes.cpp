@@ -249,11 +249,28 @@ std::optional<std::string> Router::stream_race(const std::string& path) const {
   return std::nullopt;
 }
 
+namespace {
+// Compares in time that depends on the lengths only, not on where the first difference is.
+bool same_secret(std::string_view given, std::string_view secret) {
+  if (given.size() != secret.size()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < given.size(); ++i) {
+    diff |= static_cast<unsigned char>(given[i] ^ secret[i]);
+  }
+  return diff == 0;
+}
+}  // namespace
+
 bool Router::authorized(const HttpRequest& request) const {
   if (token_.empty()) return true;
-  if (request.authorization == "Bearer " + token_) return true;
+  constexpr std::string_view kBearer = "Bearer ";
+  const std::string_view auth = request.authorization;
+  if (auth.substr(0, kBearer.size()) == kBearer &&
+      same_secret(auth.substr(std::min(auth.size(), kBearer.size())), token_)) {
+    return true;
+  }
   const auto it = request.query.find("token");  // browsers cannot set WebSocket headers
-  return it != request.query.end() && it->second == token_;
+  return it != request.query.end() && same_secret(it->second, token_);
 }
 
 HttpResponse Router::handle(HttpRequest& request) const {

@@ -308,6 +308,27 @@ class BadInputMatrixTest(unittest.TestCase):
                 self.assertEqual(self.client.health()["status"], "ok", where)
                 self.assertLess(time.monotonic() - t0, 10.0, where)
 
+    def test_token_never_reaches_the_log(self):
+        # Browsers send the token in the query (WebSocket upgrades cannot carry headers).
+        conn = http.client.HTTPConnection("127.0.0.1", self.daemon.port, timeout=30)
+        try:
+            conn.request("POST", f"/api/v1/races?token={TOKEN}&x=1", body=race(),
+                         headers={"Content-Type": "application/json"})
+            resp = conn.getresponse()
+            self.assertEqual(resp.status, 201, resp.read()[:300])
+            resp.read()
+            conn.request("GET", f"/api/v1/races/{self.race_id}/log?token={TOKEN}")
+            resp = conn.getresponse()
+            self.assertEqual(resp.status, 200)
+            resp.read()
+        finally:
+            conn.close()
+        time.sleep(0.3)  # the daemon's log lines are flushed per line; give the write a moment
+        with open(self.daemon.stderr_path, encoding="utf-8", errors="replace") as f:
+            text = f.read()
+        self.assertIn("token=***", text, "the requests were expected in the log, redacted")
+        self.assertNotIn(TOKEN, text)
+
     def test_zz_serves_normally_afterwards(self):
         # (Runs after test_matrix: unittest orders tests by name.) A closed loop of plans on the race the matrix was aimed at, and on a new one.
         for race_id in (self.race_id, self.client.create_race(track="hairpin", agents=AGENTS)):
