@@ -6,12 +6,19 @@
 //         overhead = round trip - the daemon's solve_ms (daemon + transport, the solve excluded);
 //   ws:   the same over the WebSocket plan exchange (/api/v1/races/{id}/stream);
 //   throughput: plans per second with 1, 10, 100 concurrent races, each race its own client
-//         thread and keep-alive connection, closed loop (next request when the answer arrives).
+//         thread and keep-alive connection, closed loop (next request when the answer arrives);
+//   transport_floor: what this machine charges for the round trip alone: a forked do-nothing
+//         server on loopback TCP that reads a request of a plan request's size, busy-waits the
+//         http part's median solve time and answers with a plan answer's size; round trip minus
+//         that pause. No daemon can have less overhead than this on the same machine.
 // Prints one JSON document on stdout (and --json FILE); progress on stderr. docs/bench_server.md.
 //
 // Usage: bench_server [--rapid PATH | --url http://127.0.0.1:PORT] [--requests N] [--warmup N]
 //                     [--duration S] [--levels 1,10,100] [--workers N] [--json FILE]
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
 #include <signal.h>
 #include <spawn.h>
 #include <stdlib.h>
@@ -27,6 +34,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -411,6 +419,109 @@ OJson daemon_split(const DaemonTimes& before, const DaemonTimes& after, double c
 
 // ---------------------------------------------------------------------------------------------
 
+// ---------------------------------------------------------------------------------------------
+// The transport floor: a do-nothing server process on loopback TCP.
+
+bool read_exact(int fd, char* p, std::size_t n) {
+  while (n > 0) {
+    const ssize_t r = ::read(fd, p, n);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) return false;
+    p += r;
+    n -= static_cast<std::size_t>(r);
+  }
+  return true;
+}
+bool write_exact(int fd, const char* p, std::size_t n) {
+  while (n > 0) {
+    const ssize_t r = ::write(fd, p, n);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) return false;
+    p += r;
+    n -= static_cast<std::size_t>(r);
+  }
+  return true;
+}
+// Messages: u32 length, then that many bytes.
+bool send_message(int fd, const std::string& m) {
+  const auto n = static_cast<std::uint32_t>(m.size());
+  return write_exact(fd, reinterpret_cast<const char*>(&n), 4) && write_exact(fd, m.data(), n);
+}
+bool receive_message(int fd, std::string* m) {
+  std::uint32_t n = 0;
+  if (!read_exact(fd, reinterpret_cast<char*>(&n), 4)) return false;
+  m->resize(n);
+  return read_exact(fd, m->data(), n);
+}
+
+// `n` round trips (after `warmup`) of a request of `request_bytes` to a forked server that
+// busy-waits `pause_ms` and answers `answer_bytes`; round trip minus the pause it measured.
+OJson transport_floor(int n, int warmup, double pause_ms, std::size_t request_bytes,
+                      std::size_t answer_bytes) {
+  const int listener = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof addr;
+  if (listener < 0 || ::bind(listener, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0 ||
+      ::listen(listener, 1) != 0 ||
+      ::getsockname(listener, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
+    throw std::runtime_error("transport floor: cannot listen on loopback");
+  }
+  const pid_t child = ::fork();
+  if (child < 0) throw std::runtime_error("transport floor: fork failed");
+  const int one = 1;
+  if (child == 0) {
+    const int c = ::accept(listener, nullptr, nullptr);
+    ::setsockopt(c, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    std::string request, answer(answer_bytes, 'x');
+    while (receive_message(c, &request)) {
+      const auto t0 = Clock::now();
+      while (ms_since(t0) < pause_ms) {
+      }
+      const double paused = ms_since(t0);
+      std::memcpy(answer.data(), &paused, sizeof paused);
+      if (!send_message(c, answer)) break;
+    }
+    ::_exit(0);
+  }
+  ::close(listener);
+  const int s = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (s < 0 || ::connect(s, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    ::kill(child, SIGKILL);
+    ::waitpid(child, nullptr, 0);
+    throw std::runtime_error("transport floor: cannot connect");
+  }
+  ::setsockopt(s, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  const std::string request(request_bytes, 'r');
+  std::string answer;
+  std::vector<double> floor;
+  for (int k = 0; k < warmup + n; ++k) {
+    const auto t0 = Clock::now();
+    if (!send_message(s, request) || !receive_message(s, &answer) ||
+        answer.size() < sizeof(double)) {
+      break;
+    }
+    const double ms = ms_since(t0);
+    double paused = 0;
+    std::memcpy(&paused, answer.data(), sizeof paused);
+    if (k >= warmup) floor.push_back(ms - paused);
+    // The client's own gap between requests, as a closed loop has (parse, next state).
+    const auto t1 = Clock::now();
+    while (ms_since(t1) < 0.1) {
+    }
+  }
+  ::close(s);
+  ::waitpid(child, nullptr, 0);
+  std::fprintf(stderr, "transport floor: round trip minus pause median %.3f ms\n",
+               summary(floor).value("median", 0.0));
+  return OJson{{"round_trip_minus_pause_ms", summary(floor)},
+               {"pause_ms", round3(pause_ms)},
+               {"request_bytes", request_bytes},
+               {"answer_bytes", answer_bytes},
+               {"what", "forked do-nothing TCP server on loopback, busy-waiting the pause"}};
+}
+
 struct Options {
   std::string rapid = RAPID_CLI;
   std::string url;
@@ -460,6 +571,7 @@ class Bench {
     const std::string target = "/api/v1/races/" + loop.race_id() + "/plan";
     std::vector<double> rt, overhead, solve;
     std::map<std::string, int> statuses, errors;
+    std::size_t request_bytes = 0, answer_bytes = 0;
     DaemonTimes before;
     for (int k = 0; k < o_.warmup + o_.requests; ++k) {
       if (k == o_.warmup) before = daemon_times(admin_);
@@ -480,6 +592,8 @@ class Bench {
         text = std::move(a.body);
       }
       const double ms = ms_since(t0);
+      request_bytes = body.size();
+      answer_bytes = text.size();
       const Json answer = Json::parse(text);
       if (ws && answer.value("type", "") != "plan") {
         status = 0;
@@ -508,6 +622,8 @@ class Bench {
                  {"plan_status", statuses},
                  {"errors", errors},
                  {"daemon_metrics", daemon_split(before, after, summary(rt).value("mean", 0.0))},
+                 {"request_bytes", request_bytes},
+                 {"answer_bytes", answer_bytes},
                  {"target_overhead_median_ms", 0.2}};
     std::fprintf(stderr,
                  "%s: overhead median %.3f ms p90 %.3f p99 %.3f; round trip median %.3f ms\n", name,
@@ -697,6 +813,17 @@ int main(int argc, char** argv) {
     out["http"] = bench.latency(false);
     std::fprintf(stderr, "ws: %d plans after %d warm-up\n", o.requests, o.warmup);
     out["ws"] = bench.latency(true);
+    out["transport_floor"] =
+        transport_floor(o.requests, o.warmup, out["http"]["solve_ms"].value("median", 3.0),
+                        out["http"].value("request_bytes", std::size_t{300}),
+                        out["http"].value("answer_bytes", std::size_t{1600}));
+    const double floor_ms =
+        out["transport_floor"]["round_trip_minus_pause_ms"].value("median", 0.0);
+    if (floor_ms > 0) {
+      out["overhead_over_floor"] = {
+          {"http", round3(out["http"]["overhead_ms"].value("median", 0.0) / floor_ms)},
+          {"ws", round3(out["ws"]["overhead_ms"].value("median", 0.0) / floor_ms)}};
+    }
     out["throughput"] = OJson::array();
     for (int races : o.levels) {
       std::fprintf(stderr, "throughput: %d races for %.0f s\n", races, o.duration_s);
