@@ -205,6 +205,22 @@ class PersistenceTest(unittest.TestCase):
         sim = c.simulation(race_id)
         self.assertIn(sim["state"], ("idle", "running", "paused", "finished", "stopped"), sim)
 
+    def test_a_second_daemon_on_the_same_state_dir_is_refused(self):
+        race_id = self.client.create_race(track="hairpin", agents=[
+            {"id": "a", "model": "dubins"}, {"id": "b", "model": "dubins"}])
+        second = Daemon(state_dir=self.daemon.state_dir)
+        try:
+            with self.assertRaises(Exception):
+                second.start(timeout=20)
+            self.assertFalse(second.alive())
+            self.assertNotEqual(second.returncode or second.proc.returncode, 0)
+            with open(second.stderr_path, encoding="utf-8", errors="replace") as f:
+                self.assertIn("in use by another process", f.read())
+        finally:
+            second.close()
+        # The first one is untouched.
+        self.assertEqual(self.client.race(race_id)["race_id"], race_id)
+
     def test_deleted_race_stays_deleted(self):
         c = self.client
         race_id = c.create_race(track="hairpin", agents=[{"id": "a", "model": "dubins"}])
