@@ -640,6 +640,15 @@ TEST_CASE("journal: a read sees every record appended before it, folded or not")
   CHECK(read_all(*store, "r").size() == 3000);
 }
 
+TEST_CASE("a directory the store creates is its owner's only") {
+  TempDir tmp;
+  const fs::path dir = tmp.path / "new" / "state";
+  auto store = open_ok(dir.string());
+  CHECK(fs::status(dir).permissions() == fs::perms::owner_all);
+  CHECK((fs::status(dir / "rapid.journal.0").permissions() &
+         (fs::perms::group_all | fs::perms::others_all)) == fs::perms::none);
+}
+
 TEST_CASE("one store per directory: a second open is refused while the first is open") {
   TempDir tmp;
   auto first = open_ok(tmp.str());

@@ -102,7 +102,7 @@ std::unique_ptr<Journal> Journal::open(const std::string& dir,
   for (int k = 0; k < 2; ++k) {
     File& f = j->files_[static_cast<std::size_t>(k)];
     f.path = (std::filesystem::path(dir) / ("rapid.journal." + std::to_string(k))).string();
-    f.fd = ::open(f.path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    f.fd = ::open(f.path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0600);
     if (f.fd < 0) {
       if (error) *error = f.path + ": cannot open the log journal: " + errno_text();
       return nullptr;

@@ -573,7 +573,11 @@ std::unique_ptr<Store> Store::open(const std::string& dir, std::string* error,
     return nullptr;
   }
   std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
+  // A directory the store makes is its owner's only (0700): the logs hold every plan.
+  if (std::filesystem::create_directories(dir, ec) && !ec) {
+    std::filesystem::permissions(dir, std::filesystem::perms::owner_all,
+                                 std::filesystem::perm_options::replace, ec);
+  }
   if (ec || !std::filesystem::is_directory(dir, ec)) {
     set_error(error, dir + ": cannot create the store directory" +
                          (ec ? ": " + ec.message() : std::string(": not a directory")));
