@@ -8,6 +8,7 @@ add_library(rapid_adapter_lib STATIC
   src/daemon.cpp
   src/estimator.cpp
   src/geometry.cpp
+  src/keepalive_sink.cpp
   src/replay.cpp
   src/sim.cpp
 )

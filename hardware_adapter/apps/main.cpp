@@ -22,6 +22,7 @@
 #include "rapid/adapter/config.hpp"
 #include "rapid/adapter/control_loop.hpp"
 #include "rapid/adapter/daemon.hpp"
+#include "rapid/adapter/keepalive_sink.hpp"
 #include "rapid/adapter/sim.hpp"
 #ifdef RAPID_ADAPTER_HAVE_ROS
 #include "ros/ros_parts.hpp"
@@ -64,7 +65,8 @@ int run(const ra::AdapterConfig& config) {
 
   std::unique_ptr<ra::SimWorld> world;
   std::unique_ptr<ra::MocapSource> source;
-  std::unique_ptr<ra::WaypointSink> sink;
+  std::unique_ptr<ra::WaypointSink> sink, ros_sink;
+  std::unique_ptr<ra::KeepaliveSink> keepalive;  // around the crazyswarm-ros sink
   if (config.source == "sim" || config.sink == "sim") {
     world = std::make_unique<ra::SimWorld>(config.sim);
     ra::place_sim_drones(world.get(), config, setup->track);
@@ -93,7 +95,8 @@ int run(const ra::AdapterConfig& config) {
     std::vector<std::string> frames;
     for (const auto& a : config.agents)
       if (a.controlled) frames.push_back(a.mocap_frame);
-    sink = std::make_unique<ra::ros_io::CrazyswarmSink>(frames);
+    ros_sink = std::make_unique<ra::ros_io::CrazyswarmSink>(frames);
+    keepalive = std::make_unique<ra::KeepaliveSink>(ros_sink.get(), config.setpoint_keepalive_s);
 #else
     spdlog::critical("sink {}: this build has no ROS support", config.sink);
     return 2;
@@ -112,8 +115,15 @@ int run(const ra::AdapterConfig& config) {
   sigaction(SIGUSR1, &sa, nullptr);
 
   ra::DaemonPlanner planner(&client, setup->race_id);
-  ra::ControlLoop loop(config, setup->track, source.get(), sink.get(), &planner);
+  ra::WaypointSink* out = keepalive ? static_cast<ra::WaypointSink*>(keepalive.get()) : sink.get();
+  ra::ControlLoop loop(config, setup->track, source.get(), out, &planner);
   loop.run(g_stop, g_emergency);
+  if (keepalive) {
+    spdlog::info(
+        "setpoint keep-alive: {} waypoints repeated; the longest gap between the "
+        "control loop's setpoints was {:.0f} ms",
+        keepalive->repeats(), keepalive->longest_gap_s() * 1e3);
+  }
   const auto& st = loop.stats();
   spdlog::info(
       "done ({}): {} periods, {} setpoints, plans {} ok / {} failed / {} fallback ({} rejected), "

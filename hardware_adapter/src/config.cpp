@@ -77,6 +77,9 @@ std::vector<std::string> AdapterConfig::validate() const {
   if (!(rate_hz >= 1 && rate_hz <= 100)) e.push_back("rate_hz: 1..100");
   if (horizon < 1) e.push_back("horizon: >= 1");
   if (!(plan_timeout_ms > 0)) e.push_back("plan_timeout_ms: > 0");
+  if (!(setpoint_keepalive_s >= 0.02 && setpoint_keepalive_s <= 0.35)) {
+    e.push_back("setpoint_keepalive_s: 0.02..0.35 (the firmware levels after 0.5 s)");
+  }
   if (plan_timeout_ms >= 1000.0 / rate_hz) e.push_back("plan_timeout_ms: below the period");
   if (!(altitude_m >= safety.z_min && altitude_m <= safety.z_max))
     e.push_back("altitude_m: inside [safety.z_min, safety.z_max]");
@@ -140,6 +143,7 @@ std::optional<AdapterConfig> parse_config(const std::string& text, std::string* 
     r.get("takeoff_duration_s", &c.takeoff_duration_s);
     r.get("land_duration_s", &c.land_duration_s);
     r.get("yaw_deg", &c.yaw_deg);
+    r.get("setpoint_keepalive_s", &c.setpoint_keepalive_s);
     r.get("velocity_tau_s", &c.velocity_tau_s);
     r.get("source", &c.source);
     r.get("sink", &c.sink);

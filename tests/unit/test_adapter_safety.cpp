@@ -2,8 +2,13 @@
 // scripted daemon (hardware_adapter/testing/fixtures.hpp).
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <mutex>
+#include <thread>
 
+#include "rapid/adapter/keepalive_sink.hpp"
 #include "testing/fixtures.hpp"
 
 using namespace rapid::adapter;
@@ -242,4 +247,97 @@ TEST_CASE("the race's finish: the drone flies to its landing slot on the finish 
   const auto& d = h.world.drones().at("cf1");
   CHECK(d.x == doctest::Approx(20.25).epsilon(0.01));  // the one drone's slot: mid-line, past it
   CHECK(std::abs(d.y) < 0.1);
+}
+
+namespace {
+// Records every call with its time (thread-safe: the keep-alive sends from its own thread).
+struct RecordingSink : WaypointSink {
+  struct Sent {
+    std::string frame;
+    Waypoint w;
+    std::chrono::steady_clock::time_point t;
+  };
+  std::mutex m;
+  std::vector<Sent> sent;
+  std::vector<std::string> calls;  // "send cf1", "land cf1", "emergency"
+  const char* kind() const override { return "recording"; }
+  bool takeoff(const std::vector<std::string>&, double, double) override { return true; }
+  void send(const std::string& frame, const Waypoint& w) override {
+    std::lock_guard lock(m);
+    sent.push_back({frame, w, std::chrono::steady_clock::now()});
+    calls.push_back("send " + frame);
+  }
+  bool land(const std::vector<std::string>& frames, double) override {
+    std::lock_guard lock(m);
+    for (const auto& f : frames) calls.push_back("land " + f);
+    return true;
+  }
+  void emergency() override {
+    std::lock_guard lock(m);
+    calls.push_back("emergency");
+  }
+  std::vector<Sent> of(const std::string& frame) {
+    std::lock_guard lock(m);
+    std::vector<Sent> out;
+    for (const auto& s : sent)
+      if (s.frame == frame) out.push_back(s);
+    return out;
+  }
+};
+}  // namespace
+
+TEST_CASE(
+    "setpoint keep-alive: a stalled loop's drone holds its last waypoint, no gap, none "
+    "after land") {
+  using namespace std::chrono_literals;
+  RecordingSink inner;
+  KeepaliveSink sink(&inner, 0.1);
+  sink.send("cf1", Waypoint{1, 2, 0.5, 0});
+  sink.send("cf2", Waypoint{3, 4, 0.5, 0});
+  // The loop is on time for cf2 (every 50 ms) and stalls for cf1 for 0.6 s.
+  for (int i = 0; i < 12; ++i) {
+    std::this_thread::sleep_for(50ms);
+    sink.send("cf2", Waypoint{3, 4 + 0.01 * i, 0.5, 0});
+  }
+  const auto cf1 = inner.of("cf1");
+  REQUIRE(cf1.size() >= 4);  // ~0.6 s / 0.1 s, less the first
+  for (std::size_t k = 1; k < cf1.size(); ++k) {
+    CHECK(cf1[k].w.x == 1);  // the last waypoint, held: never anything new
+    CHECK(cf1[k].w.y == 2);
+    const double gap = std::chrono::duration<double>(cf1[k].t - cf1[k - 1].t).count();
+    // Keep-alive 0.1 s, checked every 33 ms; the firmware levels at 0.5 s. Wide for a noisy
+    // machine: this is about there being a stream at all, not its timing.
+    CHECK_MESSAGE(gap < 0.3, "gap " << gap << " s");
+  }
+  // cf2's loop was on time (13 sends): repeated only if this thread was itself late by 0.1 s.
+  const auto cf2 = inner.of("cf2");
+  REQUIRE(cf2.size() >= 13);
+  CHECK(sink.repeats() == static_cast<long>(cf1.size() - 1 + cf2.size() - 13));
+  // The loop's longest gap is cf2's (cf1's loop has not come back): ~50 ms.
+  CHECK(sink.longest_gap_s() >= 0.04);
+  CHECK(sink.longest_gap_s() < 0.6);
+
+  // Land cf1: nothing is streamed to it afterwards, by the keep-alive or the loop.
+  REQUIRE(sink.land({"cf1"}, 1.0));
+  const std::size_t at_land = inner.of("cf1").size();
+  sink.send("cf1", Waypoint{9, 9, 0.5, 0});
+  std::this_thread::sleep_for(300ms);
+  CHECK(inner.of("cf1").size() == at_land);
+  {
+    std::lock_guard lock(inner.m);
+    const auto land_at = std::find(inner.calls.begin(), inner.calls.end(), "land cf1");
+    REQUIRE(land_at != inner.calls.end());
+    CHECK(std::find(land_at, inner.calls.end(), "send cf1") == inner.calls.end());
+  }
+  // cf2 keeps being held until the emergency stop; then nothing at all.
+  CHECK(inner.of("cf2").size() > cf2.size());
+  sink.emergency();
+  std::size_t after;
+  {
+    std::lock_guard lock(inner.m);
+    after = inner.sent.size();
+  }
+  std::this_thread::sleep_for(300ms);
+  std::lock_guard lock(inner.m);
+  CHECK(inner.sent.size() == after);
 }

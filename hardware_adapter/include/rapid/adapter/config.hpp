@@ -58,7 +58,10 @@ struct AdapterConfig {
   double altitude_m = 0.5;  // flight altitude, held
   double takeoff_duration_s = 2.5;
   double land_duration_s = 3.0;
-  double yaw_deg = 0;           // commanded yaw (mocap frame), held
+  double yaw_deg = 0;  // commanded yaw (mocap frame), held
+  // crazyswarm-ros: a drone's last waypoint is re-sent when the loop sent none for this long
+  // (keepalive_sink.hpp): the firmware levels after 0.5 s without a setpoint.
+  double setpoint_keepalive_s = 0.15;
   double velocity_tau_s = 0.1;  // low-pass of the finite-difference velocity
 
   FrameConfig frame;
