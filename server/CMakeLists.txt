@@ -18,6 +18,7 @@ add_library(rapid_server STATIC
   src/sim_json.cpp
   src/worker.cpp
   src/worker_pool.cpp
+  src/ws_message.cpp
 )
 add_library(rapid::server ALIAS rapid_server)
 target_include_directories(rapid_server PUBLIC include PRIVATE src)

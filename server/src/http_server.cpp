@@ -15,6 +15,7 @@
 #include "log_context.hpp"
 #include "metrics.hpp"
 #include "registry.hpp"
+#include "ws_message.hpp"
 
 namespace rapid::server {
 
@@ -225,33 +226,34 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
     closing_after_write_ = true;
   }
 
+  // Any exception would end this connection's thread and with it the daemon: a 500 instead, as
+  // the HTTP routes answer.
   void on_message(const std::string& text) {
-    auto doc = parse_json_body(text);
-    if (!doc) return reply_error(Json(nullptr), doc.error());
-    if (!doc->is_object()) {
-      return reply_error(Json(nullptr), api_error(400, "invalid_type", "expected an object"));
+    Json id;
+    try {
+      handle_message(text, &id);
+    } catch (const std::exception& e) {
+      reply_error(id, api_error(500, "internal", e.what()));
     }
-    Json id = doc->value("id", Json(nullptr));
-    const std::string type = doc->value("type", "");
-    set_log_request_id(request_id_ + "/" + (id.is_null() ? "-" : id.dump()));
-    if (type == "plan") {
+  }
+
+  void handle_message(const std::string& text, Json* id) {
+    auto message = parse_ws_message(text, id);
+    set_log_request_id(request_id_ + "/" + (id->is_null() ? "-" : id->dump()));
+    if (!message) return reply_error(*id, message.error());
+    if (message->type == WsMessage::Type::plan) {
       if (!may_plan_) {
-        return reply_error(
-            id, api_error(401, "unauthorized", "plan messages need the token (?token= or header)"));
+        return reply_error(*id, api_error(401, "unauthorized",
+                                          "plan messages need the token (?token= or header)"));
       }
       const auto started = std::chrono::steady_clock::now();
-      doc->erase("type");
-      doc->erase("id");
-      auto out = registry_->plan(race_, *doc, started);
-      if (!out) return reply_error(id, out.error());
-      std::string prefix = "\"type\":\"plan\",\"id\":" + id.dump();
+      auto out = registry_->plan(race_, message->body, started);
+      if (!out) return reply_error(*id, out.error());
+      std::string prefix = "\"type\":\"plan\",\"id\":" + id->dump();
       enqueue_direct(out->size() <= 2 ? "{" + prefix + "}" : "{" + prefix + "," + out->substr(1));
-    } else if (type == "watch") {
+    } else {
       if (watching_) return;
-      std::int64_t from = 0;
-      if (doc->contains("from") && (*doc)["from"].is_number_integer()) {
-        from = (*doc)["from"].get<std::int64_t>();
-      }
+      const std::int64_t from = message->from;
       watching_ = true;
       {
         std::lock_guard lock(mutex_);
@@ -260,22 +262,15 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
       auto last = registry_->watch(race_, shared_from_this());
       if (!last) {
         watching_ = false;
-        return reply_error(id, last.error());
+        return reply_error(*id, last.error());
       }
       replay_from_ = std::max<std::int64_t>(from, 1);
       replay_to_ = from > 0 ? *last : 0;
       if (from > 0) replay_next();
-    } else {
-      reply_error(id, api_error(400, "invalid_argument", "type is 'plan' or 'watch'", "type"));
     }
   }
 
-  void reply_error(const Json& id, const ApiError& e) {
-    Json m = {{"type", "error"},
-              {"id", id},
-              {"error", {{"code", e.code}, {"message", e.message}, {"field", e.field}}}};
-    enqueue_direct(m.dump(-1, ' ', false, Json::error_handler_t::replace));
-  }
+  void reply_error(const Json& id, const ApiError& e) { enqueue_direct(ws_error_text(id, e)); }
 
   // From a watcher's send (counted in queued_) or from this thread (not counted).
   void enqueue(std::string m) {

@@ -91,6 +91,20 @@ class StreamTest(DaemonTestCase):
             # Still answers plans.
             self.assertEqual(ws.plan(STATES)["type"], "plan")
 
+    def test_ill_typed_type_is_an_error_not_a_crash(self):
+        # {"type": 5} used to throw out of the session's thread and abort the daemon (found by
+        # fuzz_ws_messages; corpus regression-type-not-string.json). Watching needs no token.
+        race_id = self.new_race()
+        for bad in ({"type": 5, "id": 1}, {"type": ["plan"], "id": 2}, {"type": None, "id": 3},
+                    {"type": {"t": "watch"}, "id": 4}):
+            with self.client.stream(race_id) as ws:
+                ws.send(bad)
+                msg = ws.recv(timeout=10)
+                self.assertEqual((msg["type"], msg["id"]), ("error", bad["id"]), msg)
+                self.assertEqual(msg["error"]["code"], "invalid_argument", msg)
+                self.assertEqual(ws.plan(STATES)["type"], "plan")
+        self.assertEqual(self.client.health()["status"], "ok")
+
     def test_unknown_race_is_refused(self):
         with self.assertRaises(RapidError) as ctx:
             self.client.stream("r000000000000").close()
