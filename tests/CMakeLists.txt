@@ -49,6 +49,16 @@ target_link_libraries(bench_server PRIVATE Boost::boost nlohmann_json::nlohmann_
 target_compile_definitions(bench_server PRIVATE RAPID_CLI="$<TARGET_FILE:rapid>")
 add_dependencies(bench_server rapid)
 
+# Load, overload and kill -9 recovery of the daemon (docs/load.md); load_smoke is its 10-second
+# --check version (correctness properties only, never speed).
+add_executable(bench_load bench/bench_load.cpp)
+target_link_libraries(bench_load PRIVATE Boost::boost nlohmann_json::nlohmann_json SQLite::SQLite3
+                                         Threads::Threads)
+target_compile_definitions(bench_load PRIVATE RAPID_CLI="$<TARGET_FILE:rapid>")
+add_dependencies(bench_load rapid)
+add_test(NAME load_smoke COMMAND bench_load --check --quick --json load_smoke.json)
+set_tests_properties(load_smoke PROPERTIES TIMEOUT 240 RUN_SERIAL TRUE)
+
 # The daemon's JSON mapping and worker framing (its internals, hence server/src).
 add_executable(test_server_json unit/test_server_json.cpp)
 target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server rapid::solver
