@@ -1,29 +1,28 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (preset "fuzz": clang, ASan + UBSan) and fuzzes each for SECONDS
-# (default 60) from its committed corpus in fuzz/corpus/<target>; new inputs go to
-# build/fuzz/corpus/<target>, crashes to build/fuzz/crashes/. Long run: scripts/fuzz.sh 3600.
-# A crash found is fixed and its input committed to fuzz/corpus/<target> as a regression case.
+# The libFuzzer targets of fuzz/ (request bodies, WebSocket messages, track files, config), built
+# by preset "fuzz" (clang, ASan + UBSan, build/fuzz; only the targets and what they link):
+#
+#   scripts/fuzz.sh check     # scripts/test.sh's fuzz step: every committed corpus and regression
+#                             # file replayed, then 5 s of fuzzing per target from -seed=1 (ctest)
+#   scripts/fuzz.sh [SECONDS] # long run: each target in turn for SECONDS (default 60; 3600 for an
+#                             # hour each), random seed, new inputs kept in build/fuzz/fuzz/work/
+#
+# Crashing inputs land in build/fuzz/fuzz/work/<corpus>/crash-*. A crash found is fixed and its
+# input committed to fuzz/corpus/<corpus>/regression-<what>.<ext>, so every later run replays it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-seconds="${1:-60}"
-command -v clang++ >/dev/null || { echo "fuzz.sh: needs clang (apt-get install clang)" >&2; exit 2; }
+scripts/install_deps.sh  # clang, its sanitizer and libFuzzer runtimes, llvm-symbolizer
+command -v clang++ >/dev/null || { echo "fuzz.sh: clang++ missing after install_deps.sh" >&2; exit 2; }
 cmake --preset fuzz >/dev/null
-targets=(fuzz_request_bodies fuzz_track_files fuzz_config)
-cmake --build --preset fuzz -j "$(nproc)" --target "${targets[@]}"
-mkdir -p build/fuzz/crashes
+cmake --build --preset fuzz -j "$(nproc)"
+if [ "${1:-}" = check ]; then
+  exec ctest --test-dir build/fuzz/fuzz -j "$(nproc)" --output-on-failure
+fi
+seconds="${1:-60}"
 status=0
-for t in "${targets[@]}"; do
-  seeds="fuzz/corpus/${t#fuzz_}"
-  work="build/fuzz/corpus/${t#fuzz_}"
-  mkdir -p "$work"
-  echo "== $t: ${seconds}s from $seeds" >&2
-  if ! "build/fuzz/fuzz/$t" -max_total_time="$seconds" -max_len=65536 -timeout=10 \
-      -artifact_prefix="build/fuzz/crashes/$t-" "$work" "$seeds" 2>"build/fuzz/$t.log"; then
-    echo "fuzz.sh: $t FAILED (build/fuzz/$t.log, inputs in build/fuzz/crashes/)" >&2
-    tail -30 "build/fuzz/$t.log" >&2
-    status=1
-  else
-    grep -E "^#[0-9]+.*DONE|Done [0-9]+ runs" "build/fuzz/$t.log" | tail -1 >&2 || true
-  fi
+for t in fuzz_request_bodies fuzz_ws_messages fuzz_track_files fuzz_config; do
+  corpus="${t#fuzz_}"
+  fuzz/run.sh long "build/fuzz/fuzz/$t" "fuzz/corpus/$corpus" "build/fuzz/fuzz/work/$corpus" \
+    "$seconds" || status=1
 done
 exit $status
