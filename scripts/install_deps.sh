@@ -8,6 +8,7 @@ PACKAGES=(
   coinor-libipopt-dev libeigen3-dev nlohmann-json3-dev libcli11-dev doctest-dev
   libspdlog-dev libcpp-httplib-dev libsqlite3-dev libboost-dev
   python3 python3-websocket curl
+  clang libclang-rt-14-dev llvm
   ros-core libroscpp-dev python3-rospy libtf2-msgs-dev libstd-srvs-dev ros-std-msgs
   ros-geometry-msgs python3-tf2-msgs python3-std-srvs python3-geometry-msgs
 )
