@@ -13,6 +13,7 @@ add_library(rapid_server STATIC
   src/openapi.cpp
   src/race_json.cpp
   src/registry.cpp
+  src/request_target.cpp
   src/routes.cpp
   src/serve.cpp
   src/sim_json.cpp

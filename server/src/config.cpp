@@ -54,6 +54,7 @@ Expected<bool> read_config_json(std::string_view text, ServerConfig* config) {
     set_int("queue_per_worker", &x.queue_per_worker, 1);
     set_int("max_connections", &x.max_connections, 1);
     set_int("request_timeout_ms", &x.request_timeout_ms, 1);
+    set_int("deadline_margin_ms", &x.deadline_margin_ms, 0);
     set_int("idle_timeout_ms", &x.idle_timeout_ms, 1);
     set_int("max_log_records", &x.max_log_records, 1);
     set_int("max_sim_steps", &x.max_sim_steps, 1);
@@ -84,6 +85,7 @@ Json limits_json(const Limits& x) {
               {"queue_per_worker", x.queue_per_worker},
               {"max_connections", x.max_connections},
               {"request_timeout_ms", x.request_timeout_ms},
+              {"deadline_margin_ms", x.deadline_margin_ms},
               {"idle_timeout_ms", x.idle_timeout_ms},
               {"max_log_records", x.max_log_records},
               {"max_sim_steps", x.max_sim_steps}};

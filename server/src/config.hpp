@@ -30,6 +30,10 @@ struct Limits {
   int idle_timeout_ms = 60000;     // keep-alive connections with no request
   int max_log_records = 1000000;   // per race; more is refused (never silently dropped)
   int max_sim_steps = 20000;
+  // A plan with a deadline waits for its worker at most this long past the deadline, then is
+  // answered 503 overloaded (its worker's answer is dropped); also a plan whose worker's queue
+  // is expected to take longer than its deadline is refused at once (docs/load.md).
+  int deadline_margin_ms = 20;
 };
 
 struct ServerConfig {

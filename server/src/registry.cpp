@@ -19,10 +19,9 @@ std::int64_t now_ms() {
       .count();
 }
 
-std::int64_t monotonic_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+// The worker reads the same clock (CLOCK_MONOTONIC).
+std::int64_t monotonic_ns(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();
 }
 
 std::string new_race_id() {
@@ -197,15 +196,16 @@ Expected<bool> Registry::open_in_worker(Race& race) {
   return true;
 }
 
-Expected<WorkerReply> Registry::call_race(Race& race, Json request) {
+Expected<WorkerReply> Registry::call_race(
+    Race& race, Json request, std::optional<std::chrono::steady_clock::time_point> start_by) {
   const auto timeout = std::chrono::milliseconds(config_.limits.request_timeout_ms);
-  auto reply = pool_->call(race.worker, request, timeout);
+  auto reply = pool_->call(race.worker, request, timeout, start_by);
   if (reply || reply.error().code != "race_not_open") return reply;
   // The worker was restarted and has not reopened this race yet: open it now and ask again.
   if (auto ok = open_in_worker(race); !ok) {
     return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
   }
-  reply = pool_->call(race.worker, std::move(request), timeout);
+  reply = pool_->call(race.worker, std::move(request), timeout, start_by);
   if (!reply && reply.error().code == "race_not_open") {
     return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
   }
@@ -455,12 +455,35 @@ Expected<std::string> Registry::plan(const std::string& id, const Json& body,
                      "this race has " + std::to_string(config_.limits.queue_per_race) +
                          " plan requests waiting already");
   }
+  // Admission, for a plan with a deadline: one that its busy worker is expected to answer only
+  // after the deadline (its queue times the recent time per plan) is refused now: queued, it
+  // would be a fallback at best, and the solves that can still be on time would wait behind it
+  // (an idle worker starts it at once, and the solver keeps to the deadline). One that the
+  // worker has not started by deadline + limits.deadline_margin_ms is answered 503 then (the
+  // worker's answer, when it comes, is dropped). A started plan is waited for: the solver keeps
+  // to what is left of the deadline.
+  const double deadline_ms = call->request.deadline_ms.value_or(r->def.options.deadline_ms);
+  std::optional<std::chrono::steady_clock::time_point> start_by;
+  if (deadline_ms > 0) {
+    const double expected_ms = pool_->expected_answer_ms(r->worker);
+    if (expected_ms > deadline_ms) {
+      --r->in_flight;
+      return api_error(503, "overloaded",
+                       "the solver worker would answer in ~" +
+                           std::to_string(static_cast<long>(expected_ms)) +
+                           " ms, after this plan's deadline of " +
+                           std::to_string(static_cast<long>(deadline_ms)) + " ms; retry later");
+    }
+    start_by = started + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000)) +
+               std::chrono::milliseconds(config_.limits.deadline_margin_ms);
+  }
+  // The deadline counts from the request's arrival (its headers read): the worker subtracts the
+  // time since then from the solver's budget.
   Json request = {{"op", "plan"},
                   {"race", r->id},
                   {"call", plan_call_json(*call)},
-                  {"queued_ns", monotonic_ns()}};
-  // Wait for the worker at most the request timeout, or the plan's deadline with a margin.
-  auto reply = call_race(*r, std::move(request));
+                  {"queued_ns", monotonic_ns(started)}};
+  auto reply = call_race(*r, std::move(request), start_by);
   --r->in_flight;
   if (!reply) return reply.error();
   ++r->plans_served;

@@ -84,9 +84,10 @@ class Registry {
   std::shared_ptr<Race> find(const std::string& id) const;
   std::shared_ptr<const solver::Track> track_of(const std::string& name) const;
   Expected<bool> open_in_worker(Race& race);
-  // A request about `race` to its worker; reopens the race there once if the worker (restarted)
-  // does not know it.
-  Expected<WorkerReply> call_race(Race& race, Json request);
+  // A request about `race` to its worker (given up on if not started by `start_by`, see
+  // WorkerPool::call); reopens the race there once if the worker (restarted) does not know it.
+  Expected<WorkerReply> call_race(
+      Race& race, Json request, std::optional<std::chrono::steady_clock::time_point> start_by = {});
   // Appends to the race's log and sends `type`'s message to its watchers, in seq order.
   void record(Race& race, const std::string& kind, const std::string& body);
   void on_event(int worker, const Json& header, std::string&& body);

@@ -8,6 +8,7 @@
 #include "rapid/solver/dynamics.hpp"
 #include "rapid/solver/options.hpp"
 #include "registry.hpp"
+#include "request_target.hpp"
 
 #ifndef RAPID_VERSION
 #define RAPID_VERSION "0.0.0"
@@ -25,17 +26,6 @@ HttpResponse from(const Expected<Json>& r, int status = 200) {
 Expected<Json> body_json(const HttpRequest& request) {
   if (request.body.empty()) return api_error(400, "malformed_json", "the body is empty");
   return parse_json_body(request.body);
-}
-
-Expected<std::int64_t> query_int(const HttpRequest& request, const std::string& key,
-                                 std::int64_t fallback) {
-  const auto it = request.query.find(key);
-  if (it == request.query.end()) return fallback;
-  const std::string& v = it->second;
-  if (v.empty() || v.size() > 18 || v.find_first_not_of("0123456789") != std::string::npos) {
-    return api_error(400, "invalid_query", "expected a non-negative integer", key);
-  }
-  return std::stoll(v);
 }
 
 Json info_json(const Registry& registry) {

@@ -18,6 +18,8 @@ namespace rapid::server {
 
 struct WorkerPool::Pending {
   std::promise<Expected<WorkerReply>> promise;
+  std::chrono::steady_clock::time_point sent;
+  bool plan = false;  // a plan request: its time feeds the worker's time per request
 };
 
 struct WorkerPool::Worker {
@@ -28,6 +30,9 @@ struct WorkerPool::Worker {
   std::mutex pending_mutex;
   std::map<std::uint64_t, std::shared_ptr<Pending>> pending;
   std::atomic<int> in_flight{0};
+  // The worker's time per request, a moving average (the reader's); 0 before the first answer.
+  std::atomic<double> service_ms{0};
+  std::chrono::steady_clock::time_point last_reply;  // the reader's only
   std::thread reader;
   std::mutex spawn_mutex;
   std::condition_variable spawned;
@@ -87,43 +92,66 @@ int WorkerPool::in_flight(int worker) const {
   return workers_[static_cast<std::size_t>(worker)]->in_flight.load();
 }
 
-Expected<WorkerReply> WorkerPool::call(int worker, Json request,
-                                       std::chrono::milliseconds timeout) {
+double WorkerPool::expected_answer_ms(int worker) const {
+  const Worker& w = *workers_[static_cast<std::size_t>(worker)];
+  const int ahead = w.in_flight.load();
+  return ahead <= 0 ? 0.0 : (ahead + 1) * w.service_ms.load();
+}
+
+Expected<WorkerReply> WorkerPool::call(
+    int worker, Json request, std::chrono::milliseconds timeout,
+    std::optional<std::chrono::steady_clock::time_point> start_by) {
   if (stopping_) return api_error(503, "overloaded", "the daemon is shutting down");
   Worker& w = *workers_[static_cast<std::size_t>(worker)];
   if (w.in_flight.load() >= queue_limit_) {
     return api_error(503, "overloaded", "the solver worker's queue is full; retry later");
   }
-  const std::uint64_t id = next_id_++;
-  request["id"] = id;
   auto pending = std::make_shared<Pending>();
+  pending->plan = request.value("op", "") == "plan";
   auto future = pending->promise.get_future();
-  {
-    std::lock_guard lock(w.pending_mutex);
-    w.pending[id] = pending;
-  }
-  ++w.in_flight;
+  std::uint64_t id = 0;
   bool written = false;
   {
+    // Ids are taken in write order, so a worker's oldest pending request is the one it is on.
     std::lock_guard lock(w.write_mutex);
+    id = next_id_++;
+    request["id"] = id;
+    const std::string frame = request.dump();
+    {
+      std::lock_guard pending_lock(w.pending_mutex);
+      w.pending[id] = pending;
+    }
+    ++w.in_flight;
     int fd;
     {
       std::lock_guard spawn_lock(w.spawn_mutex);
       fd = w.alive ? w.fd : -1;
     }
-    written = fd >= 0 && write_frame(fd, request.dump());
+    pending->sent = std::chrono::steady_clock::now();
+    written = fd >= 0 && write_frame(fd, frame);
   }
-  auto forget = [&] {
+  if (!written) {
     std::lock_guard lock(w.pending_mutex);
     if (w.pending.erase(id) != 0) --w.in_flight;
-  };
-  if (!written) {
-    forget();
     return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
   }
+  // A request given up on stays pending (and counted) until the worker answers it, so
+  // expected_answer_ms and the queue limit see the worker's real queue; its answer is dropped.
+  if (start_by && future.wait_until(*start_by) != std::future_status::ready) {
+    bool started;
+    {
+      std::lock_guard lock(w.pending_mutex);
+      started = w.pending.count(id) == 0 || w.pending.begin()->first == id;
+    }
+    if (!started) {
+      return api_error(503, "overloaded",
+                       "the solver worker had not started this plan by its deadline; retry later");
+    }
+  }
   if (future.wait_for(timeout) != std::future_status::ready) {
-    forget();
-    return api_error(503, "overloaded", "no answer from the solver worker in time");
+    return api_error(
+        503, "overloaded",
+        "no answer from the solver worker within " + std::to_string(timeout.count()) + " ms");
   }
   return future.get();
 }
@@ -155,7 +183,18 @@ void WorkerPool::reader(int index) {
           --w.in_flight;
         }
       }
-      if (!p) continue;  // its caller timed out
+      if (!p) continue;
+      // The worker answers in order: this request kept it busy from when it was sent or the
+      // previous answer came, whichever is later. Only plans are averaged (opening a race builds
+      // its track, once).
+      const auto now = std::chrono::steady_clock::now();
+      const double busy_ms =
+          std::chrono::duration<double, std::milli>(now - std::max(p->sent, w.last_reply)).count();
+      w.last_reply = now;
+      if (p->plan) {
+        const double average = w.service_ms.load();
+        w.service_ms = average == 0 ? busy_ms : 0.9 * average + 0.1 * busy_ms;
+      }
       if (header.value("ok", false)) {
         p->promise.set_value(WorkerReply{std::move(header), std::move(frame.body)});
       } else {

@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -37,13 +38,22 @@ class WorkerPool {
   WorkerPool& operator=(const WorkerPool&) = delete;
 
   int size() const { return static_cast<int>(workers_.size()); }
+  // Requests sent to the worker and not answered yet, including those whose caller stopped
+  // waiting (the worker still has them queued).
   int in_flight(int worker) const;
   int restarts() const { return restarts_.load(); }
+  // How long a plan sent now would take to be answered [ms]: it and the requests ahead of it
+  // times the worker's recent time per plan (a moving average over about the last 10 plans). 0
+  // when the worker is idle (the plan starts at once) or has answered no plan yet.
+  double expected_answer_ms(int worker) const;
 
   // Sends `request` (an "id" is added) and waits for the reply. Errors: 503 overloaded (the
-  // worker's queue is full, or no reply within `timeout`), 500 internal (the worker died while
-  // answering: it is respawned), or the worker's own error reply.
-  Expected<WorkerReply> call(int worker, Json request, std::chrono::milliseconds timeout);
+  // worker's queue is full, no reply within `timeout`, or the worker had not started the request
+  // by `start_by`: the request then stays counted in flight until the worker answers it, and the
+  // answer is dropped), 503 worker_restarted (the worker died while answering: it is respawned),
+  // or the worker's own error reply.
+  Expected<WorkerReply> call(int worker, Json request, std::chrono::milliseconds timeout,
+                             std::optional<std::chrono::steady_clock::time_point> start_by = {});
 
   // Stops accepting calls, closes the channels, waits for the workers to exit.
   void shutdown();

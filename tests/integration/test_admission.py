@@ -1,0 +1,133 @@
+"""Admission control of plans with a deadline (docs/api.md, docs/load.md): with one solver worker
+kept busy by a slow race (ten agents, horizon 50: about a second per plan), a plan of a
+light race that the worker is expected to answer only after its deadline is refused at once with
+503 overloaded; one admitted but not started by deadline + limits.deadline_margin_ms is answered
+503 then; neither is logged, and the worker's dropped answer does not reach a later request. A
+plan without a deadline, or sent to an idle worker, is never refused.
+
+The slow race's plans take far longer than the light race's deadlines here on any machine, so no
+assertion depends on how fast the machine is (nothing is timed; sleeps only order events)."""
+from __future__ import annotations
+
+import threading
+import time
+import unittest
+from typing import Any, Dict, List
+
+from checks import HAIRPIN_GRID
+from harness import DaemonTestCase, RapidClient, RapidError, Track
+
+
+class AdmissionTest(DaemonTestCase):
+    daemon_args = ("--workers", "1")
+    config = {"limits": {"deadline_margin_ms": 0}}
+
+    def setUp(self) -> None:
+        agents = [{"id": f"h{k}", "model": "dubins"} for k in range(10)]
+        self.heavy = self.client.create_race(track="oval", agents=agents,
+                                             planner={"horizon": 50})
+        grid = Track(self.client.track("oval")).grid(10, speed=2.0)
+        self.heavy_states = {f"h{k}": grid[k] for k in range(10)}
+        self.light = self.client.create_race(track="hairpin", agents=[
+            {"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
+            {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}])
+        self.light_states = {"ego": HAIRPIN_GRID[0], "opp": HAIRPIN_GRID[1]}
+        self.stamp = 0
+
+    def tearDown(self) -> None:
+        for race in (self.heavy, self.light):
+            self.client.delete_race(race)
+
+    def light_plan(self, deadline_ms: Any = None) -> Dict[str, Any]:
+        self.stamp += 1
+        return self.client.plan(self.light, self.light_states, stamp=float(self.stamp),
+                                deadline_ms=deadline_ms)
+
+    def heavy_in_background(self, n: int) -> List[threading.Thread]:
+        """n heavy plans (no deadline), each from its own client, started in order."""
+        out: List[Any] = []
+
+        def one() -> None:
+            c = RapidClient(self.daemon.url, timeout=120)
+            try:
+                out.append(c.plan(self.heavy, self.heavy_states)["status"])
+            except BaseException as exc:  # reported by the caller
+                out.append(exc)
+            finally:
+                c.close()
+
+        threads = []
+        for _ in range(n):
+            t = threading.Thread(target=one)
+            t.start()
+            threads.append(t)
+            time.sleep(0.05)  # in this order into the worker's queue
+        self.heavy_results = out
+        return threads
+
+    def join(self, threads: List[threading.Thread]) -> None:
+        for t in threads:
+            t.join(300)
+        bad = [r for r in self.heavy_results if not isinstance(r, str)]
+        self.assertFalse(bad, bad)
+
+    def light_log(self) -> List[Dict[str, Any]]:
+        return [r for r in self.client.log(self.light) if r["kind"] == "plan"]
+
+    def assert_overloaded(self, deadline_ms: float, words: str) -> None:
+        with self.assertRaises(RapidError) as cm:
+            self.light_plan(deadline_ms)
+        err = cm.exception
+        self.assertEqual((err.status, err.code), (503, "overloaded"), err.body)
+        self.assertIn(words, err.message)
+
+    def test_refused_when_the_worker_would_answer_after_the_deadline(self):
+        for _ in range(3):
+            self.light_plan()  # warm: the light race's planner exists
+        threads = self.heavy_in_background(3)
+        threads[0].join(300)  # one heavy plan answered: the worker's time per plan knows it
+        # Two heavy plans are still ahead (one being solved): far beyond 50 ms.
+        self.assert_overloaded(50, "deadline")
+        self.join(threads)
+        stamps = [r["request"]["stamp"] for r in self.light_log()]
+        self.assertEqual(stamps, [1.0, 2.0, 3.0], "a refused plan is not logged")
+        # The worker is idle again: a deadline is no reason to refuse.
+        ans = self.light_plan(50)
+        self.assertEqual(ans["stamp"], 5.0)
+        self.assertEqual([r["request"]["stamp"] for r in self.light_log()], [1.0, 2.0, 3.0, 5.0])
+
+    def test_cut_off_when_not_started_by_the_deadline(self):
+        # The worker's time per plan: light plans only (30 of them outweigh what earlier tests
+        # left in the moving average).
+        for _ in range(30):
+            self.light_plan()
+        threads = self.heavy_in_background(1)
+        time.sleep(0.1)  # the heavy plan is being solved
+        # Expected: two light plans' time, so admitted; but the heavy plan holds the worker far
+        # longer: not started by 60 ms (margin 0) -> 503 then.
+        self.assert_overloaded(60, "not started")
+        self.join(threads)
+        # The worker answers the dropped request after the heavy one; the next request gets its
+        # own answer, not that one.
+        ans = self.light_plan()
+        self.assertEqual(ans["stamp"], 32.0)
+        log = self.light_log()
+        self.assertEqual([r["request"]["stamp"] for r in log], [float(k) for k in range(1, 31)] +
+                         [32.0], "the plan given up on is not logged")
+        self.assertEqual(log[-1]["response"]["stamp"], 32.0)
+
+    def test_no_deadline_is_never_refused(self):
+        self.light_plan()
+        threads = self.heavy_in_background(2)
+        threads[0].join(300)
+        ans = self.light_plan()  # waits behind the heavy plan: no deadline, no refusal
+        self.assertIn("plans", ans)
+        self.join(threads)
+        self.assertEqual([r["request"]["stamp"] for r in self.light_log()], [1.0, 2.0])
+
+    def test_margin_is_a_reported_limit(self):
+        self.assertEqual(self.client.info()["limits"]["deadline_margin_ms"], 0)
+
+
+if __name__ == "__main__":
+    unittest.main()
