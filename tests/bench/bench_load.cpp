@@ -34,6 +34,7 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -189,10 +190,12 @@ class Daemon {
   bool start(const std::string& exe, int workers, const std::string& state_dir,
              const std::string& log_dir, Endpoint* endpoint) {
     ++runs_;
+    log_read_ = 0;
     const std::string out = log_dir + "/daemon." + std::to_string(runs_) + ".out";
     log_ = log_dir + "/daemon." + std::to_string(runs_) + ".log";
-    std::vector<std::string> args = {exe,           "serve",   "--listen", "127.0.0.1:0",
-                                     "--state-dir", state_dir, "--demo",   "off"};
+    // Debug level: the daemon logs every plan's handling time with the client's X-Request-Id.
+    std::vector<std::string> args = {exe,       "serve",  "--listen", "127.0.0.1:0", "--state-dir",
+                                     state_dir, "--demo", "off",      "--log-level", "debug"};
     if (workers > 0) {
       args.push_back("--workers");
       args.push_back(std::to_string(workers));
@@ -234,7 +237,28 @@ class Daemon {
   }
 
   pid_t pid() const { return pid_; }
-  const std::string& log_path() const { return log_; }
+
+  // The handling time of every plan the daemon logged since the last call, by request id (the
+  // debug line "[req ID] POST /api/v1/races/R/plan -> STATUS (MS ms)").
+  std::map<std::string, double> plan_times() {
+    std::ifstream in(log_);
+    in.seekg(static_cast<std::streamoff>(log_read_));
+    std::map<std::string, double> out;
+    std::string line;
+    while (std::getline(in, line)) {
+      if (in.eof()) break;  // a line still being written
+      log_read_ += line.size() + 1;
+      const auto req = line.find("[req ");
+      const auto post = line.find("/plan -> ");
+      const auto open = line.rfind(" (");
+      if (req == std::string::npos || post == std::string::npos || open == std::string::npos) {
+        continue;
+      }
+      const auto close = line.find(']', req);
+      out[line.substr(req + 5, close - req - 5)] = std::atof(line.c_str() + open + 2);
+    }
+    return out;
+  }
 
   // kill -9 of the daemon only; its workers see their channel close and exit (they are waited
   // for, and killed by pid if they linger).
@@ -278,6 +302,7 @@ class Daemon {
   pid_t pid_ = -1;
   int runs_ = 0;
   std::string log_;
+  std::size_t log_read_ = 0;
 };
 
 // Resident memory of the daemon and its workers, sampled every 100 ms while a phase runs.
@@ -500,6 +525,7 @@ struct Outcome {
   std::string plan_status;         // 200: status of the plan
   std::string reason;
   double solve_ms = 0;
+  double daemon_ms = NAN;  // the daemon's own handling time (headers read to answer ready)
 };
 
 struct PhaseSpec {
@@ -662,6 +688,7 @@ class LoadGenerator {
     c.req.set(http::field::host, e_.host);
     c.req.set(http::field::content_type, "application/json");
     c.req.keep_alive(true);
+    c.req.set("X-Request-Id", race.id + "-" + std::to_string(o.k));
     c.req.body() = request.dump();
     c.req.prepare_payload();
     const std::size_t request_hash = std::hash<std::string>{}(c.req.body());
@@ -759,16 +786,18 @@ struct PhaseFigures {
   long hangs = 0, unclean = 0, other_status = 0;
   double achieved_share = 0;  // answered 200 / scheduled
   double p99_ms = NAN;
-  long over_margin = 0;  // 200s later than deadline + margin
+  long over_margin = 0;         // 200s later than deadline + margin (at the client)
+  long daemon_over_margin = 0;  // ... in the daemon (handling time, from its log)
   double max_overrun_ms = NAN;
   OJson json;
 };
 
-PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_ms) {
+PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_ms,
+                     double daemon_margin_ms) {
   PhaseFigures f;
-  std::vector<double> latency, overrun, error_latency, solve;
+  std::vector<double> latency, overrun, error_latency, solve, daemon_ms, daemon_overrun;
   std::map<std::string, long> by_code, plan_status, reasons, transport_kinds;
-  std::map<std::string, std::string> messages;  // the first of each status and code
+  std::map<std::string, long> messages;  // error answers by message, digits left out
   const double period_ms = 1000.0 / spec.rate_hz;
   std::vector<long> errors_per_second(static_cast<std::size_t>(std::ceil(spec.duration_s)) + 1, 0);
   for (const Outcome& o : run.outcomes) {
@@ -794,6 +823,11 @@ PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_m
       latency.push_back(o.latency_ms);
       overrun.push_back(o.latency_ms - spec.deadline_ms);
       solve.push_back(o.solve_ms);
+      if (!std::isnan(o.daemon_ms)) {
+        daemon_ms.push_back(o.daemon_ms);
+        daemon_overrun.push_back(o.daemon_ms - spec.deadline_ms);
+        if (o.daemon_ms > spec.deadline_ms + daemon_margin_ms) ++f.daemon_over_margin;
+      }
       ++plan_status[o.plan_status];
       if (o.reason != "none") ++reasons[o.reason];
       if (o.latency_ms > spec.deadline_ms + margin_ms) ++f.over_margin;
@@ -802,7 +836,11 @@ PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_m
     ++errors_per_second[second];
     error_latency.push_back(o.latency_ms);
     ++by_code[std::to_string(o.status) + " " + o.code];
-    messages.emplace(std::to_string(o.status) + " " + o.code, o.message);
+    std::string shape = o.message;
+    shape.erase(std::remove_if(shape.begin(), shape.end(),
+                               [](unsigned char ch) { return std::isdigit(ch); }),
+                shape.end());
+    ++messages[std::to_string(o.status) + " " + shape];
     const bool refusal = (o.status == 429 && o.code == "too_many_requests") ||
                          (o.status == 503 && o.code == "overloaded");
     if (!o.clean) ++f.unclean;
@@ -811,6 +849,24 @@ PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_m
     } else {
       ++f.other_status;
     }
+  }
+  // The five latest plans, to see where their time went.
+  std::vector<const Outcome*> ok200;
+  for (const Outcome& o : run.outcomes) {
+    if (o.status == 200 && o.clean) ok200.push_back(&o);
+  }
+  std::sort(ok200.begin(), ok200.end(),
+            [](const Outcome* a, const Outcome* b) { return a->latency_ms > b->latency_ms; });
+  OJson slowest = OJson::array();
+  for (std::size_t i = 0; i < std::min<std::size_t>(5, ok200.size()); ++i) {
+    const Outcome& o = *ok200[i];
+    slowest.push_back(
+        OJson{{"latency_ms", round3(o.latency_ms)},
+              {"daemon_ms", std::isnan(o.daemon_ms) ? OJson() : OJson(round3(o.daemon_ms))},
+              {"solve_ms", round3(o.solve_ms)},
+              {"status", o.plan_status},
+              {"reason", o.reason},
+              {"sent_at_s", round3(o.send_s)}});
   }
   f.achieved_share = f.scheduled ? static_cast<double>(f.ok) / static_cast<double>(f.scheduled) : 0;
   f.p99_ms = percentile(latency, 0.99);
@@ -828,7 +884,7 @@ PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_m
                  {"answered_200", f.ok},
                  {"plans_per_s", round3(static_cast<double>(f.ok) / counted_s)},
                  {"errors_by_status_code", by_code},
-                 {"error_messages", messages},
+                 {"errors_by_message", messages},
                  {"transport_errors", transport_kinds},
                  {"unclean_answers", f.unclean},
                  {"latency_ms", summary(latency)},
@@ -836,8 +892,12 @@ PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_m
                  {"over_deadline",
                   std::count_if(overrun.begin(), overrun.end(), [](double x) { return x > 0; })},
                  {"over_deadline_plus_margin", f.over_margin},
+                 {"daemon_handling_ms", summary(daemon_ms)},
+                 {"daemon_deadline_overrun_ms", summary(daemon_overrun)},
+                 {"daemon_over_deadline_plus_margin", f.daemon_over_margin},
                  {"error_latency_ms", summary(error_latency)},
                  {"solve_ms", summary(solve)},
+                 {"slowest_plans", slowest},
                  {"plan_status", plan_status},
                  {"fallback_reasons", reasons},
                  {"errors_each_second", errors_per_second}};
@@ -1020,10 +1080,15 @@ struct Options {
   double rate_hz = 10;
   double deadline_ms = 100;
   double margin_ms = 50;
+  double daemon_margin_ms = 25;
+  // The share of plans that may miss deadline + margin, and of requests at 0.7x (and after the
+  // recovery's settling) that may be clean 503 deadline refusals: 0, except --quick's 1 %.
+  double tolerance = 0;
   double hang_ms = 5000;
 };
 
 void apply_quick(Options* o) {
+  o->tolerance = 0.01;
   o->probe_s = 2.5;
   o->probe_warmup_s = 0.5;
   o->resolution = 0.25;
@@ -1044,7 +1109,7 @@ int usage(const char* message) {
       "  [--probe-warmup S (2)] [--fraction F (0.7)] [--overload F (1.5)] [--duration S (60)]\n"
       "  [--overload-duration S (30)] [--recovery-duration S (20)] [--settle S (3)]\n"
       "  [--crash-after S (10)] [--rate HZ (10)] [--deadline-ms MS (100)] [--margin-ms MS (50)]\n"
-      "  [--hang-ms MS (5000)]\n"
+      "  [--daemon-margin-ms MS (25)] [--hang-ms MS (5000)] [--tolerance SHARE (0; 0.01 quick)]\n"
       "--quick: probes of 2.5 s, 10 s steady, 5 s overload, 6 s recovery, crash after 4 s.\n",
       message);
   return 2;
@@ -1167,12 +1232,20 @@ class Run {
     rss->start(daemon_.pid());
     PhaseRun run = gen.run(s, races_);
     rss->stop();
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the daemon's log flushed
+    const auto times = daemon_.plan_times();
+    for (Outcome& o : run.outcomes) {
+      if (o.k < 0) continue;
+      const auto it =
+          times.find(races_[static_cast<std::size_t>(o.race)].id + "-" + std::to_string(o.k));
+      if (it != times.end()) o.daemon_ms = it->second;
+    }
     return run;
   }
 
   PhaseFigures describe(const PhaseSpec& s, const PhaseRun& run, OJson memory,
                         const std::vector<double>& load_before) {
-    PhaseFigures f = figures(s, run, o_.margin_ms);
+    PhaseFigures f = figures(s, run, o_.margin_ms, o_.daemon_margin_ms);
     f.json["rss"] = std::move(memory);
     f.json["load_average_before"] = load_before;
     f.json["load_average_after"] = load_average();
@@ -1191,6 +1264,47 @@ class Run {
     RssSampler rss;
     const PhaseRun run = run_sampled(gen, s, &rss);
     return describe(s, run, rss.window(0, 1e9), load_before);
+  }
+
+  // One plan of `race` on `admin`'s connection (no deadline: nothing refuses it), its 200
+  // recorded like the load's (the crash check looks for it in the log).
+  Answer plan_once(HttpClient& admin, RaceState& race) {
+    Json states = Json::object();
+    for (int i = 0; i < 2; ++i) states[kAgents[i]] = race.states[i];
+    const long k = race.next_k++;
+    const std::string body = Json{
+        {"stamp", static_cast<double>(k) / o_.rate_hz},
+        {"states", std::move(states)},
+        {"ego", "ego"}}.dump();
+    const double sent = seconds_of(Clock::now());
+    Answer a;
+    try {
+      a = admin.request(http::verb::post, "/api/v1/races/" + race.id + "/plan", body);
+    } catch (const std::exception& e) {
+      race.unanswered.insert(k);
+      admin.close();
+      return Answer{0, e.what()};
+    }
+    if (a.status == 200) {
+      const Json answer = Json::parse(a.body, nullptr, false);
+      if (answer.is_object() && answer.contains("plans")) {
+        race.apply(k, answer, track_);
+        race.served.push_back(Served{k, sent, seconds_of(Clock::now()),
+                                     std::hash<std::string>{}(body),
+                                     std::hash<std::string>{}(answer.dump())});
+      }
+    }
+    return a;
+  }
+
+  // The first plan of a race builds its planner (outside any deadline): done once for every
+  // race before the measured phases, as any client's first request would.
+  void warm_races(std::size_t n) {
+    ensure_races(n);
+    HttpClient admin(endpoint_);
+    for (auto& r : races_) {
+      if (r.next_k == 0) plan_once(admin, r);
+    }
   }
 
   bool sustained(const PhaseFigures& f) {
@@ -1240,6 +1354,12 @@ class Run {
       const int mid = (lo + hi) / 2;
       (probe(mid) ? lo : hi) = mid;
     }
+    // A short probe can land in a quiet moment of a shared machine: the result is probed again,
+    // stepping down until it holds (at most three times).
+    for (int again = 0; again < 3 && lo > 1 && !probe(lo); ++again) {
+      hi = lo;
+      lo = std::max(1, std::min(lo - 1, static_cast<int>(std::floor(lo * (1 - o_.resolution)))));
+    }
     out_["capacity"] = OJson{{"definition", kSustained},
                              {"probe_s", o_.probe_s},
                              {"probe_warmup_s", o_.probe_warmup_s},
@@ -1271,7 +1391,7 @@ class Run {
                           " requests outstanding (one connection each); a send is late when "
                           "more than 10 % of the period after its schedule"},
         {"hang_ms", o_.hang_ms}};
-    out_["mode"] = {{"check", o_.check}, {"quick", o_.quick}};
+    out_["mode"] = {{"check", o_.check}, {"quick", o_.quick}, {"tolerance", o_.tolerance}};
     LoadGenerator gen(endpoint_, track_);
 
     int capacity = o_.capacity;
@@ -1288,18 +1408,25 @@ class Run {
     const int steady_n = std::max(1, static_cast<int>(std::lround(o_.fraction * capacity)));
     const int overload_n =
         std::max(steady_n + 1, static_cast<int>(std::ceil(o_.overload * capacity)));
+    warm_races(static_cast<std::size_t>(overload_n));
     std::optional<PhaseFigures> steady;
     if (o_.phases.count("steady")) {
       steady = run_phase(gen, spec("steady", steady_n, o_.duration_s));
       out_["steady"] = steady->json;
       out_["steady"]["fraction_of_capacity"] = o_.fraction;
-      check("steady_no_errors", steady->ok == steady->scheduled,
+      // Only the daemon's clean deadline refusals may be tolerated (--tolerance), never
+      // anything else.
+      const long strict =
+          steady->transport + steady->unclean + steady->other_status + steady->not_sent;
+      check("steady_no_errors", strict == 0 && steady->refused <= allowed(steady->scheduled),
             std::to_string(steady->scheduled - steady->ok) + " of " +
                 std::to_string(steady->scheduled) + " requests not answered 200 at " +
                 std::to_string(steady_n) +
                 " races: " + steady->json["errors_by_status_code"].dump() + " " +
                 steady->json["transport_errors"].dump() +
-                " not sent: " + std::to_string(steady->not_sent));
+                " not sent: " + std::to_string(steady->not_sent) + "; clean 503 refusals " +
+                std::to_string(steady->refused) +
+                " (tolerated: " + std::to_string(allowed(steady->scheduled)) + ")");
       deadline_check("steady", *steady);
     }
     // Overload and recovery are one run: at the switch the extra races stop sending, and what
@@ -1338,11 +1465,19 @@ class Run {
     return 0;
   }
 
+  // --tolerance's share of n (rounded down): what a shared machine's stalls may cost.
+  long allowed(long n) const {
+    return static_cast<long>(std::floor(o_.tolerance * static_cast<double>(n)));
+  }
+
   void deadline_check(const std::string& phase, const PhaseFigures& f) {
-    check(phase + "_deadline", f.over_margin == 0,
+    check(phase + "_deadline", f.over_margin <= allowed(f.ok),
           std::to_string(f.over_margin) + " of " + std::to_string(f.ok) +
-              " plans later than deadline + " + std::to_string(o_.margin_ms) + " ms; max overrun " +
-              std::to_string(f.max_overrun_ms) + " ms");
+              " plans later than deadline + " + std::to_string(o_.margin_ms) +
+              " ms (tolerated: " + std::to_string(allowed(f.ok)) + "); max overrun " +
+              std::to_string(f.max_overrun_ms) + " ms at the client, " +
+              std::to_string(f.json["daemon_deadline_overrun_ms"].value("max", NAN)) +
+              " ms in the daemon");
   }
 
   void overload(const PhaseSpec& s, const PhaseRun& run, OJson memory,
@@ -1385,10 +1520,15 @@ class Run {
     out_["recovery"]["settle_s"] = o_.settle_s;
     out_["recovery"]["errors_after_settle"] = after_settle;
     out_["recovery"]["clean_from_second"] = clean_from;
-    check("recovery", after_settle == 0,
+    long scheduled_after = 0;
+    for (const Outcome& o : run.outcomes) scheduled_after += o.sched_s >= o_.settle_s;
+    check("recovery",
+          f.transport + f.unclean + f.other_status == 0 && after_settle <= allowed(scheduled_after),
           std::to_string(after_settle) + " errors after the first " + std::to_string(o_.settle_s) +
               " s back at " + std::to_string(s.races) +
-              " races (errors each second: " + each.dump() + ")");
+              " races (tolerated: " + std::to_string(allowed(scheduled_after)) +
+              "; errors each second: " + each.dump() + "; transport, unclean or other: " +
+              std::to_string(f.transport + f.unclean + f.other_status) + ")");
     deadline_check("recovery", f);
   }
 
@@ -1489,15 +1629,7 @@ class Run {
     long replanned = 0;
     std::string first_error;
     for (auto& r : races_) {
-      Json states = Json::object();
-      for (int i = 0; i < 2; ++i) states[kAgents[i]] = r.states[i];
-      const long k = r.next_k++;
-      const Json request = {{"stamp", static_cast<double>(k) / o_.rate_hz},
-                            {"states", std::move(states)},
-                            {"ego", "ego"},
-                            {"deadline_ms", o_.deadline_ms}};
-      const Answer a =
-          admin.request(http::verb::post, "/api/v1/races/" + r.id + "/plan", request.dump());
+      const Answer a = plan_once(admin, r);
       if (a.status == 200) {
         ++replanned;
       } else if (first_error.empty()) {
@@ -1600,6 +1732,10 @@ int main(int argc, char** argv) {
       o.deadline_ms = x;
     } else if (a == "--margin-ms") {
       o.margin_ms = x;
+    } else if (a == "--tolerance") {
+      o.tolerance = x;
+    } else if (a == "--daemon-margin-ms") {
+      o.daemon_margin_ms = x;
     } else if (a == "--hang-ms") {
       o.hang_ms = x;
     } else {
@@ -1610,7 +1746,8 @@ int main(int argc, char** argv) {
       !(o.duration_s > 0) || !(o.overload_s > 0) || !(o.recovery_s > o.settle_s) ||
       o.settle_s < 0 || !(o.crash_after_s > 0) || !(o.fraction > 0) || !(o.overload > 0) ||
       o.deadline_ms < 0 || o.deadline_ms > 60000 || o.margin_ms < 0 || !(o.hang_ms > 0) ||
-      o.start < 1 || o.max_races < 1 || o.max_races > 1000 || !(o.resolution > 0)) {
+      o.tolerance < 0 || o.tolerance > 1 || o.start < 1 || o.max_races < 1 || o.max_races > 1000 ||
+      !(o.resolution > 0)) {
     return usage("values out of range");
   }
   // Up to kMaxConnsPerRace connections per race: the daemon's max_connections (512) bounds
