@@ -29,7 +29,8 @@ endfunction()
 # that starts calling into another file of theirs fails to link here: add that file.
 set(server_src ${PROJECT_SOURCE_DIR}/server/src)
 add_library(fuzz_server_readers STATIC ${server_src}/config.cpp ${server_src}/json_in.cpp
-                                       ${server_src}/race_json.cpp ${server_src}/ws_message.cpp)
+                                       ${server_src}/race_json.cpp ${server_src}/request_target.cpp
+                                       ${server_src}/ws_message.cpp)
 target_include_directories(fuzz_server_readers PUBLIC ${server_src})
 target_link_libraries(fuzz_server_readers PUBLIC rapid::solver nlohmann_json::nlohmann_json)
 add_library(fuzz_track_reader STATIC ${PROJECT_SOURCE_DIR}/solver/io/src/track_files.cpp)
@@ -38,5 +39,6 @@ target_link_libraries(fuzz_track_reader PUBLIC rapid::solver PRIVATE nlohmann_js
 
 rapid_add_fuzzer(fuzz_request_bodies fuzz_server_readers)
 rapid_add_fuzzer(fuzz_ws_messages fuzz_server_readers)
+rapid_add_fuzzer(fuzz_request_target fuzz_server_readers)
 rapid_add_fuzzer(fuzz_track_files fuzz_track_reader)
 rapid_add_fuzzer(fuzz_config fuzz_server_readers)
