@@ -56,18 +56,26 @@ bool split_target(std::string_view target, HttpRequest* r) {
 }
 
 std::string loggable_target(std::string_view target) {
-  std::string out(target);
-  const std::size_t q = out.find('?');
-  if (q == std::string::npos) return out;
-  std::size_t at = q + 1;
-  while (at < out.size()) {
-    std::size_t end = out.find('&', at);
-    if (end == std::string::npos) end = out.size();
-    if (out.compare(at, 6, "token=") == 0 && end > at + 6) {
-      out.replace(at + 6, end - at - 6, "***");
-      end = at + 9;
+  const auto q = target.find('?');
+  if (q == std::string_view::npos) return std::string(target);
+  std::string out(target.substr(0, q + 1));
+  std::string_view rest = target.substr(q + 1);
+  for (;;) {
+    const auto amp = rest.find('&');
+    const std::string_view pair = rest.substr(0, amp);
+    const auto eq = pair.find('=');
+    // The key as split_target reads it: "%74oken" is the token too.
+    std::string key;
+    if (eq != std::string_view::npos && eq + 1 < pair.size() &&
+        url_decode(pair.substr(0, eq), &key, true) && key == "token") {
+      out.append(pair.substr(0, eq + 1));
+      out += "***";
+    } else {
+      out.append(pair);
     }
-    at = end + 1;
+    if (amp == std::string_view::npos) break;
+    out += '&';
+    rest = rest.substr(amp + 1);
   }
   return out;
 }

@@ -321,6 +321,13 @@ class BadInputMatrixTest(unittest.TestCase):
             resp = conn.getresponse()
             self.assertEqual(resp.status, 200)
             resp.read()
+            # The key percent-encoded is the token too (the daemon decodes it), and was logged
+            # in clear (fuzz_request_target checks it; corpus regression-encoded-token-key.txt).
+            conn.request("POST", f"/api/v1/races?%74oken={TOKEN}", body=race(),
+                         headers={"Content-Type": "application/json"})
+            resp = conn.getresponse()
+            self.assertEqual(resp.status, 201, resp.read()[:300])
+            resp.read()
         finally:
             conn.close()
         time.sleep(0.3)  # the daemon's log lines are flushed per line; give the write a moment
