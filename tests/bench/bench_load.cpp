@@ -607,8 +607,10 @@ class LoadGenerator {
       if (!ec) stop_all();
     });
     if (spec.kill_after_s) {
-      kill_timer.expires_at(t0 + std::chrono::duration_cast<Clock::duration>(
-                                     std::chrono::duration<double>(*spec.kill_after_s)));
+      // 2 ms after race 0's request of that tick: at least that one is in flight.
+      kill_timer.expires_at(
+          t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                   std::round(*spec.kill_after_s * spec.rate_hz) / spec.rate_hz + 0.002)));
       kill_timer.async_wait([&](beast::error_code ec) {
         if (ec) return;
         for (auto& a : active) {
