@@ -1091,6 +1091,9 @@ struct Options {
 
 void apply_quick(Options* o) {
   o->tolerance = 0.01;
+  // Headroom: a quiet minute can measure 32 races, and 0.7x of that (all of both cores) then
+  // meets the neighbours' next build. The 10-second version checks properties, not capacity.
+  o->max_races = 16;
   o->probe_s = 2.5;
   o->probe_warmup_s = 0.5;
   o->resolution = 0.25;
@@ -1112,7 +1115,8 @@ int usage(const char* message) {
       "  [--overload-duration S (30)] [--recovery-duration S (20)] [--settle S (3)]\n"
       "  [--crash-after S (10)] [--rate HZ (10)] [--deadline-ms MS (100)] [--margin-ms MS (50)]\n"
       "  [--daemon-margin-ms MS (25)] [--hang-ms MS (5000)] [--tolerance SHARE (0; 0.01 quick)]\n"
-      "--quick: probes of 2.5 s, 10 s steady, 5 s overload, 6 s recovery, crash after 4 s.\n",
+      "--quick: probes of 0.5 + 2.5 s up to 16 races, 10 s steady, 5 s overload, 6 s recovery,\n"
+      "crash after 4 s, --tolerance 0.01.\n",
       message);
   return 2;
 }
@@ -1315,11 +1319,12 @@ class Run {
 
   int capacity_search(LoadGenerator& gen) {
     OJson probes = OJson::array();
-    auto probe = [&](int n) {
+    auto probe = [&](int n, double window_s) {
       PhaseFigures f =
-          run_phase(gen, spec("probe", n, o_.probe_warmup_s + o_.probe_s, o_.probe_warmup_s));
+          run_phase(gen, spec("probe", n, o_.probe_warmup_s + window_s, o_.probe_warmup_s));
       const bool ok = sustained(f);
       probes.push_back(OJson{{"races", n},
+                             {"window_s", window_s},
                              {"sustained", ok},
                              {"answered_200", f.ok},
                              {"scheduled", f.scheduled},
@@ -1336,7 +1341,7 @@ class Run {
     int lo = 0, hi = 0;
     for (int n = std::max(1, o_.start);; n *= 2) {
       if (n >= o_.max_races) n = o_.max_races;
-      if (!probe(n)) {
+      if (!probe(n, o_.probe_s)) {
         hi = n;
         break;
       }
@@ -1345,7 +1350,7 @@ class Run {
     }
     if (lo == 0 && hi > 1) {  // not even the start: search below it
       for (int n = hi / 2; n >= 1; n /= 2) {
-        if (probe(n)) {
+        if (probe(n, o_.probe_s)) {
           lo = n;
           break;
         }
@@ -1354,11 +1359,11 @@ class Run {
     }
     while (hi > 0 && lo > 0 && hi - lo > std::max(1.0, o_.resolution * lo)) {
       const int mid = (lo + hi) / 2;
-      (probe(mid) ? lo : hi) = mid;
+      (probe(mid, o_.probe_s) ? lo : hi) = mid;
     }
-    // A short probe can land in a quiet moment of a shared machine: the result is probed again,
-    // stepping down until it holds (at most three times).
-    for (int again = 0; again < 3 && lo > 1 && !probe(lo); ++again) {
+    // A short probe can land in a quiet moment of a shared machine: the result is probed again
+    // for twice as long, stepping down until it holds (at most three times).
+    for (int again = 0; again < 3 && lo > 1 && !probe(lo, 2 * o_.probe_s); ++again) {
       hi = lo;
       lo = std::max(1, std::min(lo - 1, static_cast<int>(std::floor(lo * (1 - o_.resolution)))));
     }
