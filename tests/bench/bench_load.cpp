@@ -786,7 +786,6 @@ class LoadGenerator {
 struct PhaseFigures {
   long scheduled = 0, sent = 0, not_sent = 0, late = 0, ok = 0, refused = 0, transport = 0;
   long hangs = 0, unclean = 0, other_status = 0;
-  double achieved_share = 0;  // answered 200 / scheduled
   double p99_ms = NAN;
   long over_margin = 0;         // 200s later than deadline + margin (at the client)
   long daemon_over_margin = 0;  // ... in the daemon (handling time, from its log)
@@ -870,7 +869,6 @@ PhaseFigures figures(const PhaseSpec& spec, const PhaseRun& run, double margin_m
               {"reason", o.reason},
               {"sent_at_s", round3(o.send_s)}});
   }
-  f.achieved_share = f.scheduled ? static_cast<double>(f.ok) / static_cast<double>(f.scheduled) : 0;
   f.p99_ms = percentile(latency, 0.99);
   f.max_overrun_ms = overrun.empty() ? NAN : *std::max_element(overrun.begin(), overrun.end());
   const double counted_s = spec.duration_s - spec.warmup_s;
@@ -1541,10 +1539,8 @@ class Run {
 
   void crash(LoadGenerator& gen, int races) {
     PhaseSpec s = spec("crash", races, o_.crash_after_s + 5);
-    double killed_at = 0;
     s.kill_after_s = o_.crash_after_s;
     s.kill = [&] {
-      killed_at = seconds_of(Clock::now());
       std::fprintf(stderr, "bench_load: crash: kill -9 %d\n", static_cast<int>(daemon_.pid()));
       daemon_.kill9();
     };
@@ -1577,7 +1573,6 @@ class Run {
     Endpoint e;
     bool up = daemon_.start(o_.rapid, o_.workers, state_dir_, dir_, &e) && wait_healthy(e, 30000);
     out["restart_s"] = round3(ms_since(t_restart) * 1e-3);
-    (void)killed_at;
     if (!up) {
       fail("crash_restart", "the daemon did not come back on the same state dir");
       out_["crash"] = out;
