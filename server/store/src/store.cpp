@@ -247,6 +247,16 @@ struct Store::Impl {
             select_race_pos, select_logs,  read_log,     begin,           commit,       rollback};
   }
 
+  // One journal record into the log table (inside the caller's transaction); false on failure.
+  bool insert_record(const JournalRecord& r) {
+    StatementUse use(insert_log);
+    sqlite3_bind_int64(insert_log, 1, r.pos);
+    sqlite3_bind_int64(insert_log, 2, r.seq);
+    bind_text(insert_log, 3, r.kind);
+    bind_text(insert_log, 4, r.body);
+    return sqlite3_step(insert_log) == SQLITE_DONE;
+  }
+
   // Moves the pending records into SQLite in one transaction, then empties the journal files
   // whose records are all there. The caller holds fold_mutex, and journal_mutex iff `held` (then
   // appends wait for the whole fold; otherwise only for the moments the batch is taken and
@@ -269,12 +279,7 @@ struct Store::Impl {
       std::lock_guard lock(mutex);
       ok = transaction(&why, [&] {
         for (const JournalRecord& r : batch) {
-          StatementUse use(insert_log);
-          sqlite3_bind_int64(insert_log, 1, r.pos);
-          sqlite3_bind_int64(insert_log, 2, r.seq);
-          bind_text(insert_log, 3, r.kind);
-          bind_text(insert_log, 4, r.body);
-          if (sqlite3_step(insert_log) != SQLITE_DONE) {
+          if (!insert_record(r)) {
             why = failure("moving log records from the journal into SQLite");
             return false;
           }
@@ -355,12 +360,7 @@ struct Store::Impl {
       for (const JournalRecord& r : recovered) {
         const auto it = by_pos.find(r.pos);
         if (it == by_pos.end() || r.seq != it->second->last + 1) continue;
-        StatementUse use(insert_log);
-        sqlite3_bind_int64(insert_log, 1, r.pos);
-        sqlite3_bind_int64(insert_log, 2, r.seq);
-        bind_text(insert_log, 3, r.kind);
-        bind_text(insert_log, 4, r.body);
-        if (sqlite3_step(insert_log) != SQLITE_DONE) {
+        if (!insert_record(r)) {
           set_error(error, failure("replaying the log journal"));
           return false;
         }
