@@ -58,9 +58,13 @@
 #define RAPID_CLI "rapid"
 #endif
 
+#include "bench_common.hpp"
+
 extern char** environ;
 
 namespace {
+
+using namespace rapid::bench;
 
 namespace beast = boost::beast;
 namespace http = beast::http;
@@ -72,9 +76,6 @@ using Clock = std::chrono::steady_clock;
 
 const Clock::time_point kOrigin = Clock::now();
 
-double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 double seconds_of(Clock::time_point t) {
   return std::chrono::duration<double>(t - kOrigin).count();
 }
@@ -96,19 +97,6 @@ const char* kSustained =
 // ---------------------------------------------------------------------------------------------
 // Statistics.
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
-
-double round3(double x) {
-  return std::round(x * 1000.0) / 1000.0;
-}
-
 OJson summary(const std::vector<double>& v) {
   if (v.empty()) return OJson{{"n", 0}};
   return OJson{{"p50", round3(percentile(v, 0.5))},
@@ -117,13 +105,6 @@ OJson summary(const std::vector<double>& v) {
                {"max", round3(*std::max_element(v.begin(), v.end()))},
                {"min", round3(*std::min_element(v.begin(), v.end()))},
                {"n", v.size()}};
-}
-
-std::vector<double> load_average() {
-  std::ifstream in("/proc/loadavg");
-  double a = 0, b = 0, c = 0;
-  in >> a >> b >> c;
-  return {a, b, c};
 }
 
 std::string slurp(const std::string& path) {
@@ -135,24 +116,6 @@ std::string slurp(const std::string& path) {
 
 // ---------------------------------------------------------------------------------------------
 // The daemon under test and its processes.
-
-struct Endpoint {
-  std::string host = "127.0.0.1";
-  unsigned short port = 0;
-};
-
-bool parse_url(const std::string& url, Endpoint* e) {
-  std::string rest = url;
-  if (rest.rfind("http://", 0) == 0) rest = rest.substr(7);
-  if (const auto slash = rest.find('/'); slash != std::string::npos) rest = rest.substr(0, slash);
-  const auto colon = rest.rfind(':');
-  if (colon == std::string::npos) return false;
-  e->host = rest.substr(0, colon);
-  const int port = std::atoi(rest.c_str() + colon + 1);
-  if (port <= 0 || port > 65535 || e->host.empty()) return false;
-  e->port = static_cast<unsigned short>(port);
-  return true;
-}
 
 // The solver workers are the daemon's children (`rapid worker`).
 std::vector<pid_t> children_of(pid_t pid) {
@@ -365,67 +328,6 @@ class RssSampler {
 // ---------------------------------------------------------------------------------------------
 // A synchronous client for set-up and checks (one keep-alive connection).
 
-struct Answer {
-  int status = 0;
-  std::string body;
-};
-
-class HttpClient {
- public:
-  explicit HttpClient(Endpoint e) : e_(std::move(e)) {}
-
-  Answer request(http::verb method, const std::string& target, const std::string& body = {}) {
-    if (!stream_.socket().is_open()) {
-      tcp::resolver resolver(ioc_);
-      stream_.connect(resolver.resolve(e_.host, std::to_string(e_.port)));
-      stream_.socket().set_option(tcp::no_delay(true));
-    }
-    http::request<http::string_body> req{method, target, 11};
-    req.set(http::field::host, e_.host);
-    req.keep_alive(true);
-    if (!body.empty() || method == http::verb::post) {
-      req.set(http::field::content_type, "application/json");
-      req.body() = body;
-      req.prepare_payload();
-    }
-    stream_.expires_after(std::chrono::seconds(60));
-    http::write(stream_, req);
-    http::response_parser<http::string_body> parser;
-    parser.body_limit(1u << 30);
-    http::read(stream_, buffer_, parser);
-    auto res = parser.release();
-    Answer a{static_cast<int>(res.result_int()), std::move(res.body())};
-    if (!res.keep_alive()) close();
-    return a;
-  }
-
-  void close() {
-    beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
-    stream_.socket().close(ignored);
-    buffer_.clear();
-  }
-
- private:
-  Endpoint e_;
-  asio::io_context ioc_;
-  beast::tcp_stream stream_{ioc_};
-  beast::flat_buffer buffer_;
-};
-
-bool wait_healthy(const Endpoint& e, double timeout_ms) {
-  const auto t0 = Clock::now();
-  while (ms_since(t0) < timeout_ms) {
-    try {
-      HttpClient c(e);
-      if (c.request(http::verb::get, "/healthz").status == 200) return true;
-    } catch (const std::exception&) {
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
-
 // ---------------------------------------------------------------------------------------------
 // The scenario (as bench_server): a two-agent race driven by its own plans.
 
@@ -449,12 +351,6 @@ struct Track {
 };
 
 const char* kAgents[2] = {"ego", "opp"};
-
-std::string race_definition() {
-  return R"({"track": "hairpin",
-    "agents": [{"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
-               {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})";
-}
 
 // A plan the client got a 200 for: what the crash check looks for in the race's log.
 struct Served {

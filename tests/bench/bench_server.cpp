@@ -54,9 +54,13 @@
 #define RAPID_CLI "rapid"
 #endif
 
+#include "bench_common.hpp"
+
 extern char** environ;
 
 namespace {
+
+using namespace rapid::bench;
 
 namespace beast = boost::beast;
 namespace http = beast::http;
@@ -67,61 +71,8 @@ using Json = nlohmann::json;
 using OJson = nlohmann::ordered_json;
 using Clock = std::chrono::steady_clock;
 
-double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
 // ---------------------------------------------------------------------------------------------
 // Clients (Boost.Beast, synchronous: one connection per thread).
-
-struct Answer {
-  int status = 0;
-  std::string body;
-};
-
-class HttpClient {
- public:
-  HttpClient(std::string host, unsigned short port) : host_(std::move(host)), port_(port) {}
-
-  // Throws beast::system_error on transport failures; reconnects when the daemon closed.
-  Answer request(http::verb method, const std::string& target, const std::string& body = {}) {
-    if (!stream_.socket().is_open()) connect();
-    http::request<http::string_body> req{method, target, 11};
-    req.set(http::field::host, host_);
-    req.keep_alive(true);
-    if (!body.empty() || method == http::verb::post) {
-      req.set(http::field::content_type, "application/json");
-      req.body() = body;
-      req.prepare_payload();
-    }
-    http::write(stream_, req);
-    http::response<http::string_body> res;
-    http::read(stream_, buffer_, res);
-    Answer a{static_cast<int>(res.result_int()), std::move(res.body())};
-    if (!res.keep_alive()) close();
-    return a;
-  }
-
-  void close() {
-    beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
-    stream_.socket().close(ignored);
-    buffer_.clear();
-  }
-
- private:
-  void connect() {
-    tcp::resolver resolver(ioc_);
-    stream_.connect(resolver.resolve(host_, std::to_string(port_)));
-    stream_.socket().set_option(tcp::no_delay(true));
-  }
-
-  std::string host_;
-  unsigned short port_;
-  asio::io_context ioc_;
-  beast::tcp_stream stream_{ioc_};
-  beast::flat_buffer buffer_;
-};
 
 class WsClient {
  public:
@@ -151,24 +102,6 @@ class WsClient {
 
 // ---------------------------------------------------------------------------------------------
 // The daemon under test.
-
-struct Endpoint {
-  std::string host = "127.0.0.1";
-  unsigned short port = 0;
-};
-
-bool parse_url(const std::string& url, Endpoint* e) {
-  std::string rest = url;
-  if (rest.rfind("http://", 0) == 0) rest = rest.substr(7);
-  if (const auto slash = rest.find('/'); slash != std::string::npos) rest = rest.substr(0, slash);
-  const auto colon = rest.rfind(':');
-  if (colon == std::string::npos) return false;
-  e->host = rest.substr(0, colon);
-  const int port = std::atoi(rest.c_str() + colon + 1);
-  if (port <= 0 || port > 65535 || e->host.empty()) return false;
-  e->port = static_cast<unsigned short>(port);
-  return true;
-}
 
 // `rapid serve` on 127.0.0.1:0 (the daemon prints the port it got: no race for a free port),
 // a fresh state dir, no demo race; SIGTERM at the end. Its output goes to files in the temp dir.
@@ -282,12 +215,6 @@ struct Track {
 
 const char* kAgents[2] = {"ego", "opp"};
 
-std::string race_definition() {
-  return R"({"track": "hairpin",
-    "agents": [{"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
-               {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})";
-}
-
 // One race's closed loop: the snapshot to send, and the next one from the answer. Episodes of
 // `episode_steps` restart from the grid (the hairpin is open: ~14 s to the finish at 2.4 m/s).
 class RaceLoop {
@@ -351,19 +278,6 @@ class RaceLoop {
 // ---------------------------------------------------------------------------------------------
 // Statistics.
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const auto hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
-
-double round3(double x) {
-  return std::round(x * 1000.0) / 1000.0;
-}
-
 OJson summary(const std::vector<double>& v) {
   if (v.empty()) return OJson{{"n", 0}};
   double sum = 0;
@@ -375,13 +289,6 @@ OJson summary(const std::vector<double>& v) {
                {"min", round3(*std::min_element(v.begin(), v.end()))},
                {"max", round3(*std::max_element(v.begin(), v.end()))},
                {"n", v.size()}};
-}
-
-std::vector<double> load_average() {
-  std::ifstream in("/proc/loadavg");
-  double a = 0, b = 0, c = 0;
-  in >> a >> b >> c;
-  return {a, b, c};
 }
 
 // The daemon's own view, from /metrics: handling time (from the request's headers read to the
@@ -535,7 +442,7 @@ struct Options {
 
 class Bench {
  public:
-  Bench(const Options& o, Endpoint e) : o_(o), e_(std::move(e)), admin_(e_.host, e_.port) {}
+  Bench(const Options& o, Endpoint e) : o_(o), e_(std::move(e)), admin_(e_) {}
 
   void load_track() {
     const Answer a = admin_.request(http::verb::get, "/api/v1/tracks/hairpin");
@@ -565,7 +472,7 @@ class Bench {
   OJson latency(bool ws) {
     const char* name = ws ? "ws" : "http";
     RaceLoop loop(track_, create_race());
-    HttpClient http_client(e_.host, e_.port);
+    HttpClient http_client(e_);
     std::optional<WsClient> ws_client;
     if (ws) ws_client.emplace(e_.host, e_.port, "/api/v1/races/" + loop.race_id() + "/stream");
     const std::string target = "/api/v1/races/" + loop.race_id() + "/plan";
@@ -650,7 +557,7 @@ class Bench {
       threads.emplace_back([&, k] {
         PerThread& r = results[static_cast<std::size_t>(k)];
         RaceLoop loop(track_, ids[static_cast<std::size_t>(k)]);
-        HttpClient client(e_.host, e_.port);
+        HttpClient client(e_);
         const std::string target = "/api/v1/races/" + loop.race_id() + "/plan";
         // Cold solves and connection set-up stay out of the window.
         auto one = [&](bool timed) {
@@ -720,19 +627,6 @@ class Bench {
   HttpClient admin_;
   Track track_;
 };
-
-bool wait_healthy(const Endpoint& e, double timeout_ms) {
-  const auto t0 = Clock::now();
-  while (ms_since(t0) < timeout_ms) {
-    try {
-      HttpClient c(e.host, e.port);
-      if (c.request(http::verb::get, "/healthz").status == 200) return true;
-    } catch (const std::exception&) {
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
 
 int usage(const char* message) {
   std::fprintf(stderr,

@@ -1,0 +1,135 @@
+#pragma once
+// What the daemon's benchmarks (bench_server.cpp, bench_load.cpp) share: a blocking Beast HTTP
+// client, the daemon's address, the two-agent race they drive, statistics and the machine's load.
+#include <algorithm>
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace rapid::bench {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace asio = boost::asio;
+using tcp = asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+inline double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+inline double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double pos = q * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const auto hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+inline double round3(double x) {
+  return std::round(x * 1000.0) / 1000.0;
+}
+
+inline std::vector<double> load_average() {
+  std::ifstream in("/proc/loadavg");
+  double a = 0, b = 0, c = 0;
+  in >> a >> b >> c;
+  return {a, b, c};
+}
+
+struct Endpoint {
+  std::string host = "127.0.0.1";
+  unsigned short port = 0;
+};
+
+inline bool parse_url(const std::string& url, Endpoint* e) {
+  std::string rest = url;
+  if (rest.rfind("http://", 0) == 0) rest = rest.substr(7);
+  if (const auto slash = rest.find('/'); slash != std::string::npos) rest = rest.substr(0, slash);
+  const auto colon = rest.rfind(':');
+  if (colon == std::string::npos) return false;
+  e->host = rest.substr(0, colon);
+  const int port = std::atoi(rest.c_str() + colon + 1);
+  if (port <= 0 || port > 65535 || e->host.empty()) return false;
+  e->port = static_cast<unsigned short>(port);
+  return true;
+}
+
+struct Answer {
+  int status = 0;
+  std::string body;
+};
+
+class HttpClient {
+ public:
+  explicit HttpClient(Endpoint e) : e_(std::move(e)) {}
+
+  Answer request(http::verb method, const std::string& target, const std::string& body = {}) {
+    if (!stream_.socket().is_open()) {
+      tcp::resolver resolver(ioc_);
+      stream_.connect(resolver.resolve(e_.host, std::to_string(e_.port)));
+      stream_.socket().set_option(tcp::no_delay(true));
+    }
+    http::request<http::string_body> req{method, target, 11};
+    req.set(http::field::host, e_.host);
+    req.keep_alive(true);
+    if (!body.empty() || method == http::verb::post) {
+      req.set(http::field::content_type, "application/json");
+      req.body() = body;
+      req.prepare_payload();
+    }
+    stream_.expires_after(std::chrono::seconds(60));
+    http::write(stream_, req);
+    http::response_parser<http::string_body> parser;
+    parser.body_limit(1u << 30);
+    http::read(stream_, buffer_, parser);
+    auto res = parser.release();
+    Answer a{static_cast<int>(res.result_int()), std::move(res.body())};
+    if (!res.keep_alive()) close();
+    return a;
+  }
+
+  void close() {
+    beast::error_code ignored;
+    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+    stream_.socket().close(ignored);
+    buffer_.clear();
+  }
+
+ private:
+  Endpoint e_;
+  asio::io_context ioc_;
+  beast::tcp_stream stream_{ioc_};
+  beast::flat_buffer buffer_;
+};
+
+inline std::string race_definition() {
+  return R"({"track": "hairpin",
+    "agents": [{"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
+               {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})";
+}
+
+inline bool wait_healthy(const Endpoint& e, double timeout_ms) {
+  const auto t0 = Clock::now();
+  while (ms_since(t0) < timeout_ms) {
+    try {
+      HttpClient c(e);
+      if (c.request(http::verb::get, "/healthz").status == 200) return true;
+    } catch (const std::exception&) {
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+}  // namespace rapid::bench
