@@ -20,7 +20,9 @@ from harness import DaemonTestCase, RapidClient, RapidError, Track
 
 class AdmissionTest(DaemonTestCase):
     daemon_args = ("--workers", "1")
-    config = {"limits": {"deadline_margin_ms": 0}}
+    # Heavy plans queue behind each other (about a second each when the machine is quiet, several
+    # when it is loaded): the daemon's request timeout must not be what ends them.
+    config = {"limits": {"deadline_margin_ms": 0, "request_timeout_ms": 120000}}
 
     def setUp(self) -> None:
         agents = [{"id": f"h{k}", "model": "dubins"} for k in range(10)]

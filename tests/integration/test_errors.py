@@ -66,6 +66,10 @@ class ErrorAssertions:
 
 
 class ErrorTest(ErrorAssertions, DaemonTestCase):
+    # Ten-agent races simulate and plan here (race_busy tests); on a loaded machine a request
+    # queued behind their steps can wait past the default 10 s (seen in a CI rehearsal):
+    # waiting is not what these tests check.
+    config = {"limits": {"request_timeout_ms": 120000}}
 
     @classmethod
     def setUpClass(cls) -> None:
