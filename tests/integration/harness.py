@@ -37,6 +37,10 @@ CANDIDATES = [
 
 _binary_cache: Dict[str, Optional[str]] = {}
 
+# RAPID_TIMEOUT_SCALE (default 1): how many times longer timing-sensitive tests allow for the
+# daemon's timeouts, for slow builds (scripts/test_asan.sh sets it for ASan + UBSan).
+TIMEOUT_SCALE = max(1.0, float(os.environ.get("RAPID_TIMEOUT_SCALE", "1") or 1))
+
 
 def _has_serve(path: str) -> bool:
     try:

@@ -15,14 +15,15 @@ import unittest
 from typing import Any, Dict, List
 
 from checks import HAIRPIN_GRID
-from harness import DaemonTestCase, RapidClient, RapidError, Track
+from harness import TIMEOUT_SCALE, DaemonTestCase, RapidClient, RapidError, Track
 
 
 class AdmissionTest(DaemonTestCase):
     daemon_args = ("--workers", "1")
     # Heavy plans queue behind each other (about a second each when the machine is quiet, several
     # when it is loaded): the daemon's request timeout must not be what ends them.
-    config = {"limits": {"deadline_margin_ms": 0, "request_timeout_ms": 120000}}
+    config = {"limits": {"deadline_margin_ms": 0,
+                         "request_timeout_ms": int(120000 * TIMEOUT_SCALE)}}
 
     def setUp(self) -> None:
         agents = [{"id": f"h{k}", "model": "dubins"} for k in range(10)]
@@ -41,6 +42,9 @@ class AdmissionTest(DaemonTestCase):
             self.client.delete_race(race)
 
     def light_plan(self, deadline_ms: Any = None) -> Dict[str, Any]:
+        # Deadlines relative to a light plan's time: longer in slow builds (TIMEOUT_SCALE).
+        if deadline_ms is not None:
+            deadline_ms *= TIMEOUT_SCALE
         self.stamp += 1
         return self.client.plan(self.light, self.light_states, stamp=float(self.stamp),
                                 deadline_ms=deadline_ms)
@@ -50,7 +54,7 @@ class AdmissionTest(DaemonTestCase):
         out: List[Any] = []
 
         def one() -> None:
-            c = RapidClient(self.daemon.url, timeout=120)
+            c = RapidClient(self.daemon.url, timeout=120 * TIMEOUT_SCALE)
             try:
                 out.append(c.plan(self.heavy, self.heavy_states)["status"])
             except BaseException as exc:  # reported by the caller
@@ -69,7 +73,7 @@ class AdmissionTest(DaemonTestCase):
 
     def join(self, threads: List[threading.Thread]) -> None:
         for t in threads:
-            t.join(300)
+            t.join(300 * TIMEOUT_SCALE)
         bad = [r for r in self.heavy_results if not isinstance(r, str)]
         self.assertFalse(bad, bad)
 
@@ -87,7 +91,7 @@ class AdmissionTest(DaemonTestCase):
         for _ in range(3):
             self.light_plan()  # warm: the light race's planner exists
         threads = self.heavy_in_background(3)
-        threads[0].join(300)  # one heavy plan answered: the worker's time per plan knows it
+        threads[0].join(300 * TIMEOUT_SCALE)  # one heavy plan answered: the worker's time per plan knows it
         # Two heavy plans are still ahead (one being solved): far beyond 50 ms.
         self.assert_overloaded(50, "deadline")
         self.join(threads)
@@ -121,7 +125,7 @@ class AdmissionTest(DaemonTestCase):
     def test_no_deadline_is_never_refused(self):
         self.light_plan()
         threads = self.heavy_in_background(2)
-        threads[0].join(300)
+        threads[0].join(300 * TIMEOUT_SCALE)
         ans = self.light_plan()  # waits behind the heavy plan: no deadline, no refusal
         self.assertIn("plans", ans)
         self.join(threads)

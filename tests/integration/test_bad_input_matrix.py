@@ -15,7 +15,7 @@ import unittest
 from typing import Any, Callable, Dict, List, NamedTuple, Optional, Union
 
 from checks import HAIRPIN_GRID
-from harness import Daemon, RapidClient
+from harness import TIMEOUT_SCALE, Daemon, RapidClient
 
 TOKEN = "matrix-token-0123456789"
 AGENTS = [{"id": "a0", "model": "dubins", "v_max": 2.4},
@@ -217,7 +217,8 @@ ROWS: List[Row] = [
 class BadInputMatrixTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls) -> None:
-        cls.daemon = Daemon(config={"limits": {"request_timeout_ms": 1000}},
+        # 1 s for the slow body's 408; it also bounds the wait for a worker, longer in slow builds.
+        cls.daemon = Daemon(config={"limits": {"request_timeout_ms": int(1000 * TIMEOUT_SCALE)}},
                             args=["--token", TOKEN])
         try:
             cls.daemon.start()
@@ -306,7 +307,7 @@ class BadInputMatrixTest(unittest.TestCase):
                         self.assertEqual(err.get("field"), row.field, where)
                 # The daemon is still there after each row, and answered in reasonable time.
                 self.assertEqual(self.client.health()["status"], "ok", where)
-                self.assertLess(time.monotonic() - t0, 10.0, where)
+                self.assertLess(time.monotonic() - t0, 10.0 * TIMEOUT_SCALE, where)
 
     def test_token_never_reaches_the_log(self):
         # Browsers send the token in the query (WebSocket upgrades cannot carry headers).

@@ -7,11 +7,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
 #include <thread>
 
+#include "../support/timeout_scale.hpp"
 #include "rapid/adapter/daemon.hpp"
 #include "testing/fixtures.hpp"
 #include "testing/local_daemon.hpp"
@@ -39,6 +41,10 @@ AdapterConfig three_drones() {
                         &error);
   REQUIRE_MESSAGE(c, error);
   c->port = daemon().port();
+  // Virtual time: a slow build (ASan) may take longer per plan without changing the race (the
+  // wall-clock budget may then exceed the virtual period).
+  c->plan_timeout_ms *= rapid::testing::timeout_scale();
+  c->plan_deadline_ms *= rapid::testing::timeout_scale();
   return *c;
 }
 
@@ -95,10 +101,16 @@ TEST_CASE("rapid-adapter run: the sim race in real time; SIGTERM lands everyone"
   REQUIRE(daemon().ok());
   const std::string dir = daemon().state_dir();
   const std::string cfg_path = dir + "/adapter.json", log_path = dir + "/adapter.log";
+  // Real time: a slow build (ASan) gets a longer period, with the plans' timeout and deadline
+  // (80 and 30 ms at the default 10 Hz) in proportion, and the race runs that much longer; at
+  // most 4 times, as the rate is also the race's dt (0.4 s then).
+  const double scale = std::min(4.0, rapid::testing::timeout_scale());
   {
     std::ofstream out(cfg_path);
     out << R"({"daemon": {"port": )" << daemon().port() << R"(, "track": "hairpin",
-      "delete_race_at_exit": true},
+      "delete_race_at_exit": true, "plan_timeout_ms": )"
+        << 80 * scale << R"(, "plan_deadline_ms": )" << 30 * scale << R"(}, "rate_hz": )"
+        << 10 / scale << R"(,
       "takeoff_duration_s": 1.0, "land_duration_s": 1.0, "pid_file": ")"
         << dir << R"(/adapter.pid",
       "agents": [{"id": "cf1", "planner": "rapid", "v_max": 1.5},
@@ -111,7 +123,7 @@ TEST_CASE("rapid-adapter run: the sim race in real time; SIGTERM lands everyone"
           log_path.c_str(), "--log-level", "debug", static_cast<char*>(nullptr));
     _exit(127);
   }
-  std::this_thread::sleep_for(std::chrono::seconds(4));
+  std::this_thread::sleep_for(std::chrono::duration<double>(4 * scale));
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);
