@@ -46,16 +46,20 @@ class RapidError(Exception):
 
     ``status`` is the HTTP status (None for an error received over the WebSocket, which has no
     status), ``code`` the stable code of docs/api.md's error table, ``field`` the JSON path of the
-    offending input ("" when none). ``body`` is the raw answer text.
+    offending input ("" when none). ``body`` is the raw answer text. ``retry_after_ms`` is, for a
+    refusal under load (429 too_many_requests, 503 overloaded), the daemon's estimate of when a
+    retry may be served (also sent as the HTTP ``Retry-After`` header in whole seconds); None
+    when the error carries none.
     """
 
     def __init__(self, status: Optional[int], code: str, message: str = "", field: str = "",
-                 body: str = "") -> None:
+                 body: str = "", retry_after_ms: Optional[float] = None) -> None:
         self.status = status
         self.code = code
         self.message = message
         self.field = field
         self.body = body
+        self.retry_after_ms = retry_after_ms
         where = f" (field {field})" if field else ""
         super().__init__(f"{status} {code}: {message}{where}")
 
@@ -74,9 +78,11 @@ class RapidError(Exception):
     @classmethod
     def from_error_object(cls, status: Optional[int], err: Mapping[str, Any],
                           text: str = "") -> "RapidError":
-        """From the inner ``{"code", "message", "field"}`` object."""
+        """From the inner ``{"code", "message", "field"[, "retry_after_ms"]}`` object."""
+        retry = err.get("retry_after_ms")
         return cls(status, str(err.get("code", "")), str(err.get("message", "")),
-                   str(err.get("field", "") or ""), text)
+                   str(err.get("field", "") or ""), text,
+                   float(retry) if isinstance(retry, (int, float)) else None)
 
 
 class RapidClient:

@@ -13,6 +13,9 @@ struct ApiError {
   std::string code;
   std::string message;
   std::string field;
+  // A refusal (429, 503): how long until a retry may be served, in ms; 0 when unknown. Sent as
+  // "retry_after_ms" in the error object and, rounded up to whole seconds, as Retry-After.
+  double retry_after_ms = 0;
 };
 
 inline ApiError api_error(int status, std::string code, std::string message,
@@ -20,11 +23,16 @@ inline ApiError api_error(int status, std::string code, std::string message,
   return ApiError{status, std::move(code), std::move(message), std::move(field)};
 }
 
+inline ApiError with_retry_after(ApiError error, double ms) {
+  error.retry_after_ms = ms;
+  return error;
+}
+
 // The solver's bad-input errors: invalid_argument is the caller's malformed input (400), the
 // rest is well-formed but impossible (422), tracks that cannot be built are 400 invalid_track.
 ApiError from_solver(const solver::Error& error);
 
-// {"error": {"code", "message", "field"}} as compact JSON text.
+// {"error": {"code", "message", "field"[, "retry_after_ms"]}} as compact JSON text.
 std::string error_body(const ApiError& error);
 
 // A value or an ApiError (T must be default-constructible).

@@ -293,10 +293,11 @@ struct HttpServer::Impl {
         if (!full) ++active;
       }
       if (full) {
-        const std::string body = error_body(api_error(503, "overloaded", "too many connections"));
+        const std::string body = error_body(
+            with_retry_after(api_error(503, "overloaded", "too many connections"), 1000));
         const std::string reply =
             "HTTP/1.1 503 Service Unavailable\r\nContent-Type: "
-            "application/json\r\nConnection: close\r\nContent-Length: " +
+            "application/json\r\nRetry-After: 1\r\nConnection: close\r\nContent-Length: " +
             std::to_string(body.size()) + "\r\n\r\n" + body;
         beast::error_code ignored;
         socket.non_blocking(true, ignored);

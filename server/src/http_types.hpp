@@ -1,7 +1,9 @@
 #pragma once
 // Plain request/response values between the HTTP transport (http_server.cpp) and the routes
 // (routes.cpp), so routes know nothing of Beast.
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <map>
 #include <string>
 #include <utility>
@@ -37,8 +39,15 @@ inline HttpResponse json_response(int status, std::string body) {
   return r;
 }
 
+// Retry-After is whole seconds (RFC 9110), at least 1; retry_after_ms in the body is precise.
 inline HttpResponse error_response(const ApiError& e) {
-  return json_response(e.status, error_body(e));
+  HttpResponse r = json_response(e.status, error_body(e));
+  if (e.retry_after_ms > 0) {
+    r.headers.emplace_back(
+        "Retry-After",
+        std::to_string(std::max(1L, static_cast<long>(std::ceil(e.retry_after_ms / 1000)))));
+  }
+  return r;
 }
 
 }  // namespace rapid::server

@@ -92,7 +92,9 @@ class OverflowPath : public nlohmann::json_sax<Json> {
         if (!path_.empty()) path_.push_back('.');
         path_.append(level.key);
       } else {
-        path_ += "[" + std::to_string(level.index) + "]";
+        path_.push_back('[');
+        path_.append(std::to_string(level.index));
+        path_.push_back(']');
       }
     }
     return false;
@@ -333,9 +335,14 @@ ApiError from_solver(const solver::Error& error) {
   return api_error(500, "internal", error.message, error.field);
 }
 
+Json error_object(const ApiError& error) {
+  Json e = {{"code", error.code}, {"message", error.message}, {"field", error.field}};
+  if (error.retry_after_ms > 0) e["retry_after_ms"] = std::ceil(error.retry_after_ms);
+  return e;
+}
+
 std::string error_body(const ApiError& error) {
-  Json body = {
-      {"error", {{"code", error.code}, {"message", error.message}, {"field", error.field}}}};
+  const Json body = {{"error", error_object(error)}};
   return body.dump(-1, ' ', false, Json::error_handler_t::replace);
 }
 

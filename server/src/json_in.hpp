@@ -65,5 +65,8 @@ inline Json number_or_null(double v) {
   return std::isfinite(v) ? Json(v) : Json(nullptr);
 }
 Json vector_json(const Eigen::VectorXd& v);
+// The inner object of an error answer (HTTP and WebSocket): {"code", "message", "field"} and
+// "retry_after_ms" when the error is a refusal that says when to retry.
+Json error_object(const ApiError& error);
 
 }  // namespace rapid::server

@@ -55,7 +55,12 @@ void Metrics::http_request(int code) {
   ++http_[code];
 }
 
-std::string Metrics::render(int worker_restarts) const {
+void Metrics::plan_error(int status, const std::string& code) {
+  std::lock_guard lock(mutex_);
+  ++plan_errors_[{status, code}];
+}
+
+std::string Metrics::render(int worker_restarts, std::uint64_t plans_skipped) const {
   std::string out;
   std::lock_guard lock(mutex_);
   out += "# HELP rapid_plan_latency_seconds Plan request handling time (HTTP or WebSocket).\n";
@@ -78,6 +83,14 @@ std::string Metrics::render(int worker_restarts) const {
   for (const auto& [r, n] : reason_) {
     out += "rapid_plan_fallback_total{reason=\"" + r + "\"} " + std::to_string(n) + "\n";
   }
+  out +=
+      "# HELP rapid_plan_errors_total Plan requests (HTTP or WebSocket) answered with an error, "
+      "by status and code (429/503: refused under load).\n";
+  out += "# TYPE rapid_plan_errors_total counter\n";
+  for (const auto& [key, n] : plan_errors_) {
+    out += "rapid_plan_errors_total{status=\"" + std::to_string(key.first) + "\",code=\"" +
+           key.second + "\"} " + std::to_string(n) + "\n";
+  }
   out += "# HELP rapid_http_requests_total HTTP requests answered by status code.\n";
   out += "# TYPE rapid_http_requests_total counter\n";
   for (const auto& [c, n] : http_) {
@@ -98,6 +111,11 @@ std::string Metrics::render(int worker_restarts) const {
       "# HELP rapid_worker_restarts_total Solver worker processes respawned.\n"
       "# TYPE rapid_worker_restarts_total counter\nrapid_worker_restarts_total " +
       std::to_string(worker_restarts) + "\n";
+  out +=
+      "# HELP rapid_worker_skipped_plans_total Plans the workers skipped unsolved: the daemon had "
+      "answered them 503 (not started by deadline + margin).\n"
+      "# TYPE rapid_worker_skipped_plans_total counter\nrapid_worker_skipped_plans_total " +
+      std::to_string(plans_skipped) + "\n";
   return out;
 }
 

@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <utility>
 
 namespace rapid::server {
 
@@ -28,11 +29,13 @@ class Metrics {
   void plan_served(const std::string& planner, double latency_s, double solve_s,
                    const std::string& status, const std::string& reason);
   void http_request(int code);
+  // A plan request (HTTP or WebSocket) answered with an error: its status and code.
+  void plan_error(int status, const std::string& code);
   void set_races(int n) { races_ = n; }
   void set_simulations_running(int n) { sims_ = n; }
   void ws_opened() { ++ws_; }
   void ws_closed() { --ws_; }
-  std::string render(int worker_restarts) const;
+  std::string render(int worker_restarts, std::uint64_t plans_skipped) const;
 
  private:
   struct PerPlanner {
@@ -42,6 +45,7 @@ class Metrics {
   std::map<std::string, std::unique_ptr<PerPlanner>> planners_;
   std::map<std::string, std::uint64_t> status_, reason_;
   std::map<int, std::uint64_t> http_;
+  std::map<std::pair<int, std::string>, std::uint64_t> plan_errors_;
   std::atomic<int> races_{0}, sims_{0}, ws_{0};
 };
 

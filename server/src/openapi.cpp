@@ -24,7 +24,12 @@ Json schemas() {
             {"properties",
              {{"code", {{"type", "string"}}},
               {"message", {{"type", "string"}}},
-              {"field", {{"type", "string"}}}}}}}}}}},
+              {"field", {{"type", "string"}}},
+              {"retry_after_ms",
+               {{"type", "number"},
+                {"description",
+                 "429/503 refusals: when a retry may be served [ms] (also Retry-After, whole "
+                 "seconds)"}}}}}}}}}}},
       {"Health", {{"type", "object"}, {"properties", {{"status", {{"type", "string"}}}}}}},
       {"Info", {{"type", "object"}, {"description", "see docs/api.md"}}},
       {"TrackList", {{"type", "object"}, {"properties", {{"tracks", {{"type", "array"}}}}}}},

@@ -433,6 +433,14 @@ void Registry::record(Race& race, const std::string& kind, const std::string& bo
 Expected<std::string> Registry::plan(const std::string& id, const Json& body,
                                      std::chrono::steady_clock::time_point started,
                                      std::string_view raw) {
+  auto out = plan_unmetered(id, body, started, raw);
+  if (!out && metrics_) metrics_->plan_error(out.error().status, out.error().code);
+  return out;
+}
+
+Expected<std::string> Registry::plan_unmetered(const std::string& id, const Json& body,
+                                               std::chrono::steady_clock::time_point started,
+                                               std::string_view raw) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
   {
@@ -451,9 +459,11 @@ Expected<std::string> Registry::plan(const std::string& id, const Json& body,
   if (!call) return call.error();
   if (r->in_flight.fetch_add(1) >= config_.limits.queue_per_race) {
     --r->in_flight;
-    return api_error(429, "too_many_requests",
-                     "this race has " + std::to_string(config_.limits.queue_per_race) +
-                         " plan requests waiting already");
+    return with_retry_after(
+        api_error(429, "too_many_requests",
+                  "this race has " + std::to_string(config_.limits.queue_per_race) +
+                      " plan requests waiting already"),
+        pool_->drain_ms(r->worker));
   }
   // Admission, for a plan with a deadline: one that its busy worker is expected to answer only
   // after the deadline (its queue times the recent time per plan) is refused now: queued, it
@@ -468,11 +478,14 @@ Expected<std::string> Registry::plan(const std::string& id, const Json& body,
     const double expected_ms = pool_->expected_answer_ms(r->worker);
     if (expected_ms > deadline_ms) {
       --r->in_flight;
-      return api_error(503, "overloaded",
-                       "the solver worker would answer in ~" +
-                           std::to_string(static_cast<long>(expected_ms)) +
-                           " ms, after this plan's deadline of " +
-                           std::to_string(static_cast<long>(deadline_ms)) + " ms; retry later");
+      // Retry when the worker's queue has shrunk enough for a plan to be on time.
+      return with_retry_after(
+          api_error(503, "overloaded",
+                    "the solver worker would answer in ~" +
+                        std::to_string(static_cast<long>(expected_ms)) +
+                        " ms, after this plan's deadline of " +
+                        std::to_string(static_cast<long>(deadline_ms)) + " ms; retry later"),
+          std::max(1.0, expected_ms - deadline_ms));
     }
     start_by = started + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000)) +
                std::chrono::milliseconds(config_.limits.deadline_margin_ms);
@@ -483,6 +496,9 @@ Expected<std::string> Registry::plan(const std::string& id, const Json& body,
                   {"race", r->id},
                   {"call", plan_call_json(*call)},
                   {"queued_ns", monotonic_ns(started)}};
+  // The worker skips a plan it would only start after start_by (this call has answered 503 by
+  // then): under overload its time goes to plans that can still be on time.
+  if (start_by) request["start_by_ns"] = monotonic_ns(*start_by);
   auto reply = call_race(*r, std::move(request), start_by);
   --r->in_flight;
   if (!reply) return reply.error();

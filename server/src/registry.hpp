@@ -40,6 +40,7 @@ class Registry {
   const ServerConfig& config() const { return config_; }
   int workers() const { return pool_->size(); }
   int worker_restarts() const { return pool_->restarts(); }
+  std::uint64_t plans_skipped() const { return pool_->skipped(); }
   int race_count() const;
 
   // Tracks.
@@ -74,6 +75,9 @@ class Registry {
   void unwatch(const std::string& id, const Watcher* w);
 
  private:
+  Expected<std::string> plan_unmetered(const std::string& id, const Json& body,
+                                       std::chrono::steady_clock::time_point started,
+                                       std::string_view raw);
   struct Race;
   struct TrackEntry {
     std::shared_ptr<const solver::Track> track;

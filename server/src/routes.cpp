@@ -104,7 +104,8 @@ Router::Router(Registry* registry, Metrics* metrics, std::string web_root, std::
   add(
       "GET", "/metrics", false, "Prometheus metrics (text format 0.0.4)", "", "",
       [this, &reg](HttpRequest&) {
-        HttpResponse r = json_response(200, metrics_->render(reg.worker_restarts()));
+        HttpResponse r =
+            json_response(200, metrics_->render(reg.worker_restarts(), reg.plans_skipped()));
         r.content_type = "text/plain; version=0.0.4";
         return r;
       },

@@ -78,11 +78,14 @@ class Worker {
     write_frame(fd_, header.dump(), body);
   }
   void reply_error(const Json& id, const ApiError& e) {
-    reply(Json{
-        {"id", id},
-        {"ok", false},
-        {"error",
-         {{"status", e.status}, {"code", e.code}, {"message", e.message}, {"field", e.field}}}});
+    reply(Json{{"id", id},
+               {"ok", false},
+               {"error",
+                {{"status", e.status},
+                 {"code", e.code},
+                 {"message", e.message},
+                 {"field", e.field},
+                 {"retry_after_ms", e.retry_after_ms}}}});
   }
 
   void handle(const Frame& frame) {
@@ -151,6 +154,20 @@ class Worker {
   void plan(const Json& id, const Json& header) {
     Race* race = find(id, header);
     if (!race) return;
+    if (header.contains("start_by_ns") &&
+        monotonic_ns() > header.value("start_by_ns", std::int64_t{0})) {
+      // Unsolved, so the planner's warm start stays where its last answered plan left it.
+      return reply(Json{{"id", id},
+                        {"ok", false},
+                        {"skipped", true},
+                        {"error",
+                         {{"status", 503},
+                          {"code", "overloaded"},
+                          {"message",
+                           "the solver worker had not started this plan by its deadline; retry "
+                           "later"},
+                          {"field", ""}}}});
+    }
     PlanCall call =
         plan_call_from_json(header.at("call"), static_cast<int>(race->def.agents.size()));
     // Time already spent waiting comes off the deadline, so an answer is never later than asked.

@@ -98,13 +98,20 @@ double WorkerPool::expected_answer_ms(int worker) const {
   return ahead <= 0 ? 0.0 : (ahead + 1) * w.service_ms.load();
 }
 
+double WorkerPool::drain_ms(int worker) const {
+  const Worker& w = *workers_[static_cast<std::size_t>(worker)];
+  return std::max(1.0, w.in_flight.load() * w.service_ms.load());
+}
+
 Expected<WorkerReply> WorkerPool::call(
     int worker, Json request, std::chrono::milliseconds timeout,
     std::optional<std::chrono::steady_clock::time_point> start_by) {
   if (stopping_) return api_error(503, "overloaded", "the daemon is shutting down");
   Worker& w = *workers_[static_cast<std::size_t>(worker)];
   if (w.in_flight.load() >= queue_limit_) {
-    return api_error(503, "overloaded", "the solver worker's queue is full; retry later");
+    return with_retry_after(
+        api_error(503, "overloaded", "the solver worker's queue is full; retry later"),
+        drain_ms(worker));
   }
   auto pending = std::make_shared<Pending>();
   pending->plan = request.value("op", "") == "plan";
@@ -144,16 +151,24 @@ Expected<WorkerReply> WorkerPool::call(
       started = w.pending.count(id) == 0 || w.pending.begin()->first == id;
     }
     if (!started) {
-      return api_error(503, "overloaded",
-                       "the solver worker had not started this plan by its deadline; retry later");
+      return with_retry_after(
+          api_error(503, "overloaded",
+                    "the solver worker had not started this plan by its deadline; retry later"),
+          drain_ms(worker));
     }
   }
   if (future.wait_for(timeout) != std::future_status::ready) {
-    return api_error(
-        503, "overloaded",
-        "no answer from the solver worker within " + std::to_string(timeout.count()) + " ms");
+    return with_retry_after(api_error(503, "overloaded",
+                                      "no answer from the solver worker within " +
+                                          std::to_string(timeout.count()) + " ms"),
+                            drain_ms(worker));
   }
-  return future.get();
+  auto reply = future.get();
+  if (!reply && reply.error().status == 503 && reply.error().retry_after_ms <= 0 &&
+      reply.error().code == "overloaded") {
+    return with_retry_after(reply.error(), drain_ms(worker));  // the worker skipped it
+  }
+  return reply;
 }
 
 void WorkerPool::reader(int index) {
@@ -183,6 +198,7 @@ void WorkerPool::reader(int index) {
           --w.in_flight;
         }
       }
+      if (header.value("skipped", false)) ++skipped_;
       if (!p) continue;
       // The worker answers in order: this request kept it busy from when it was sent or the
       // previous answer came, whichever is later. Only plans are averaged (opening a race builds
@@ -199,8 +215,10 @@ void WorkerPool::reader(int index) {
         p->promise.set_value(WorkerReply{std::move(header), std::move(frame.body)});
       } else {
         const Json& e = header["error"];
-        p->promise.set_value(api_error(e.value("status", 500), e.value("code", "internal"),
-                                       e.value("message", ""), e.value("field", "")));
+        p->promise.set_value(
+            with_retry_after(api_error(e.value("status", 500), e.value("code", "internal"),
+                                       e.value("message", ""), e.value("field", "")),
+                             e.value("retry_after_ms", 0.0)));
       }
     }
     // The channel is closed: the worker died, or we are stopping.

@@ -42,10 +42,15 @@ class WorkerPool {
   // waiting (the worker still has them queued).
   int in_flight(int worker) const;
   int restarts() const { return restarts_.load(); }
+  // Plans the workers skipped: given up on by the daemon (not started by their start_by_ns).
+  std::uint64_t skipped() const { return skipped_.load(); }
   // How long a plan sent now would take to be answered [ms]: it and the requests ahead of it
   // times the worker's recent time per plan (a moving average over about the last 10 plans). 0
   // when the worker is idle (the plan starts at once) or has answered no plan yet.
   double expected_answer_ms(int worker) const;
+  // How long until the worker has answered what it has now [ms] (the Retry-After of its
+  // refusals): the requests in it times its time per plan; at least 1 ms.
+  double drain_ms(int worker) const;
 
   // Sends `request` (an "id" is added) and waits for the reply. Errors: 503 overloaded (the
   // worker's queue is full, no reply within `timeout`, or the worker had not started the request
@@ -71,6 +76,7 @@ class WorkerPool {
   std::vector<std::unique_ptr<Worker>> workers_;
   std::atomic<std::uint64_t> next_id_{1};
   std::atomic<int> restarts_{0};
+  std::atomic<std::uint64_t> skipped_{0};
   std::atomic<bool> stopping_{false};
 };
 

@@ -34,9 +34,7 @@ Expected<WsMessage> parse_ws_message(std::string_view text, Json* id) {
 }
 
 std::string ws_error_text(const Json& id, const ApiError& e) {
-  const Json m = {{"type", "error"},
-                  {"id", id},
-                  {"error", {{"code", e.code}, {"message", e.message}, {"field", e.field}}}};
+  const Json m = {{"type", "error"}, {"id", id}, {"error", error_object(e)}};
   return m.dump(-1, ' ', false, Json::error_handler_t::replace);
 }
 

@@ -9,6 +9,8 @@ The slow race's plans take far longer than the light race's deadlines here on an
 assertion depends on how fast the machine is (nothing is timed; sleeps only order events)."""
 from __future__ import annotations
 
+import json
+import math
 import threading
 import time
 import unittest
@@ -80,41 +82,72 @@ class AdmissionTest(DaemonTestCase):
     def light_log(self) -> List[Dict[str, Any]]:
         return [r for r in self.client.log(self.light) if r["kind"] == "plan"]
 
-    def assert_overloaded(self, deadline_ms: float, words: str) -> None:
+    def assert_overloaded(self, deadline_ms: float, words: str) -> RapidError:
         with self.assertRaises(RapidError) as cm:
             self.light_plan(deadline_ms)
         err = cm.exception
         self.assertEqual((err.status, err.code), (503, "overloaded"), err.body)
         self.assertIn(words, err.message)
+        # A refusal says when to retry: the worker's queue (beyond the deadline) at its pace.
+        self.assertIsNotNone(err.retry_after_ms, err.body)
+        self.assertGreaterEqual(err.retry_after_ms, 1, err.body)
+        return err
+
+    def counter(self, name: str) -> float:
+        """The sum of a counter's series in /metrics."""
+        total = 0.0
+        for line in self.client.metrics().splitlines():
+            if line.startswith(name + " ") or line.startswith(name + "{"):
+                total += float(line.rpartition(" ")[2])
+        return total
 
     def test_refused_when_the_worker_would_answer_after_the_deadline(self):
         for _ in range(3):
             self.light_plan()  # warm: the light race's planner exists
+        refused_before = self.counter('rapid_plan_errors_total{status="503",code="overloaded"}')
         threads = self.heavy_in_background(3)
         threads[0].join(300 * TIMEOUT_SCALE)  # one heavy plan answered: the worker's time per plan knows it
-        # Two heavy plans are still ahead (one being solved): far beyond 50 ms.
-        self.assert_overloaded(50, "deadline")
+        # Two heavy plans are still ahead (one being solved): far beyond 50 ms. The wait to
+        # retry is most of that (a heavy plan's time at least).
+        err = self.assert_overloaded(50, "deadline")
+        self.assertGreater(err.retry_after_ms, 50 * TIMEOUT_SCALE, err.body)
+        # Over HTTP it is also the Retry-After header, in whole seconds.
+        self.stamp += 1
+        status, headers, payload = self.client.request_raw(
+            "POST", f"/api/v1/races/{self.light}/plan",
+            json.dumps(self.client.plan_body(self.light_states, None, float(self.stamp), None,
+                                             50 * TIMEOUT_SCALE)))
+        self.assertEqual(status, 503, payload[:300])
+        retry = json.loads(payload)["error"]["retry_after_ms"]
+        self.assertEqual(headers.get("retry-after"), str(max(1, math.ceil(retry / 1000))), headers)
+        self.assertEqual(
+            self.counter('rapid_plan_errors_total{status="503",code="overloaded"}') -
+            refused_before, 2, "each refusal is counted")
         self.join(threads)
         stamps = [r["request"]["stamp"] for r in self.light_log()]
         self.assertEqual(stamps, [1.0, 2.0, 3.0], "a refused plan is not logged")
         # The worker is idle again: a deadline is no reason to refuse.
         ans = self.light_plan(50)
-        self.assertEqual(ans["stamp"], 5.0)
-        self.assertEqual([r["request"]["stamp"] for r in self.light_log()], [1.0, 2.0, 3.0, 5.0])
+        self.assertEqual(ans["stamp"], 6.0)
+        self.assertEqual([r["request"]["stamp"] for r in self.light_log()], [1.0, 2.0, 3.0, 6.0])
 
     def test_cut_off_when_not_started_by_the_deadline(self):
         # The worker's time per plan: light plans only (30 of them outweigh what earlier tests
         # left in the moving average).
         for _ in range(30):
             self.light_plan()
+        skipped_before = self.counter("rapid_worker_skipped_plans_total")
         threads = self.heavy_in_background(1)
         time.sleep(0.1)  # the heavy plan is being solved
         # Expected: two light plans' time, so admitted; but the heavy plan holds the worker far
         # longer: not started by 60 ms (margin 0) -> 503 then.
         self.assert_overloaded(60, "not started")
         self.join(threads)
-        # The worker answers the dropped request after the heavy one; the next request gets its
-        # own answer, not that one.
+        # The worker reached it after the heavy plan, long past its start-by time: it skipped it
+        # unsolved rather than spend a solve on an answer nobody waits for.
+        self.assertEqual(self.counter("rapid_worker_skipped_plans_total") - skipped_before, 1)
+        # The worker answers (skips) the dropped request after the heavy one; the next request
+        # gets its own answer, not that one.
         ans = self.light_plan()
         self.assertEqual(ans["stamp"], 32.0)
         log = self.light_log()

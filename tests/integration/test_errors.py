@@ -8,7 +8,7 @@ import re
 import threading
 import time
 import unittest
-from typing import Any, Dict, Optional, Sequence, Union
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 from checks import HAIRPIN_GRID
 from harness import (REPO, Daemon, DaemonTestCase, RapidClient, RapidError, Track, curl,
@@ -599,6 +599,7 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
         grid = Track(self.client.track("oval")).grid(6, speed=2.0)
         states = {f"a{k}": grid[k] for k in range(6)}
         results = []
+        retry_after: List[Any] = []
         lock = threading.Lock()
 
         def one() -> None:
@@ -608,6 +609,9 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
                 r: Any = 200
             except RapidError as exc:
                 r = (exc.status, exc.code)
+                if exc.status == 429:
+                    with lock:
+                        retry_after.append(exc.retry_after_ms)
             except OSError as exc:
                 r = ("oserror", repr(exc))
             finally:
@@ -622,6 +626,8 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
             t.join(120)
         self.assertIn((429, "too_many_requests"), results, results)
         self.assertIn(200, results, results)
+        # Every refusal says when to retry (the worker's queue times its time per plan).
+        self.assertTrue(all(isinstance(r, float) and r >= 1 for r in retry_after), retry_after)
         self.assertEqual(self.client.health()["status"], "ok")
 
     def test_overloaded_too_many_connections(self):
@@ -638,6 +644,9 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
                 status, headers, payload = c.request_raw("GET", "/api/v1/info")
                 self.assertEqual(status, 503, payload[:200])
                 self.assertEqual(json.loads(payload)["error"]["code"], "overloaded")
+                self.assertEqual(json.loads(payload)["error"]["retry_after_ms"], 1000)
+                self.assertEqual({k.lower(): v for k, v in headers.items()}.get("retry-after"),
+                                 "1", headers)
             except (ConnectionError, OSError) as exc:
                 self.fail(f"connection over max_connections was not answered 503: {exc!r}")
             finally:

@@ -2,7 +2,13 @@
 // and its error cases, as a user of the public API sees them.
 #include <doctest/doctest.h>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 
@@ -247,6 +253,50 @@ TEST_CASE("plan: a daemon that does not answer in time is a timeout, then recove
   REQUIRE(next.ok());
   CHECK(next->stamp == doctest::Approx(0.2));
   client.delete_race(*id);
+}
+
+TEST_CASE("a refusal under load says when to retry") {
+  // A daemon of its own that takes at most 4 connections: the fifth is refused 503 overloaded
+  // with retry_after_ms (and Retry-After: 1), decoded into Error::retry_after_ms.
+  char path[] = "/tmp/rapid-cpp-test-config-XXXXXX";
+  const int fd = mkstemp(path);
+  REQUIRE(fd >= 0);
+  const std::string config = R"({"limits": {"max_connections": 4}})";
+  REQUIRE(write(fd, config.data(), config.size()) == static_cast<ssize_t>(config.size()));
+  close(fd);
+  rc::testing::LocalDaemon small(RAPID_CLI, {"--config", path});
+  REQUIRE(small.port() != 0);
+  rc::ClientOptions o;
+  o.port = small.port();
+  std::vector<int> held;
+  for (int k = 0; k < 4; ++k) {
+    const int s = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(small.port());
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    REQUIRE(connect(s, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0);
+    held.push_back(s);
+  }
+  std::this_thread::sleep_for(300ms);  // the daemon has accepted all four
+  rc::Client client(o);
+  auto refused = client.health();
+  REQUIRE(!refused.ok());
+  CHECK(refused.error().status == 503);
+  CHECK(refused.error().code == "overloaded");
+  CHECK(refused.error().retry_after_ms == doctest::Approx(1000));
+  for (int s : held) close(s);
+  std::this_thread::sleep_for(300ms);
+  rc::Client again(o);
+  auto ok = again.health();
+  CHECK(ok.ok());
+  if (ok.ok()) CHECK(ok->status == "ok");
+  // An error that is not a refusal carries no retry hint.
+  auto missing = again.race("no-such-race");
+  REQUIRE(!missing.ok());
+  CHECK(missing.error().status == 404);
+  CHECK(missing.error().retry_after_ms == 0);
+  std::remove(path);
 }
 
 TEST_CASE("a daemon that is not there is connection_failed") {

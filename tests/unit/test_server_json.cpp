@@ -4,9 +4,11 @@
 
 #include "config.hpp"
 #include "frame.hpp"
+#include "http_types.hpp"
 #include "json_in.hpp"
 #include "race_json.hpp"
 #include "rapid/solver/builtin_tracks.hpp"
+#include "ws_message.hpp"
 
 #include <sys/socket.h>
 #include <unistd.h>
@@ -16,8 +18,8 @@ using namespace rapid::server;
 namespace {
 
 std::shared_ptr<const rapid::solver::Track> hairpin() {
-  static auto t = std::make_shared<const rapid::solver::Track>(
-      rapid::solver::builtin_track("hairpin").value());
+  static auto t =
+      std::make_shared<const rapid::solver::Track>(rapid::solver::builtin_track("hairpin").value());
   return t;
 }
 
@@ -85,8 +87,9 @@ TEST_CASE("race definitions: every error names its field") {
                400, "unknown_field", "x");
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "car"}]})"), 422,
                "out_of_range", "agents[0].model");
-  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins", "v_max": "2"}]})"),
-               400, "invalid_type", "agents[0].v_max");
+  expect_error(
+      race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins", "v_max": "2"}]})"),
+      400, "invalid_type", "agents[0].v_max");
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"},
                                                       {"id": "a", "model": "dubins"}]})"),
                400, "duplicate_agent", "agents[1].id");
@@ -102,8 +105,9 @@ TEST_CASE("race definitions: every error names its field") {
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins",
                         "initial_state": [0, 0, 1]}]})"),
                400, "wrong_size", "agents[0].initial_state");
-  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins", "v_max": -1}]})"),
-               422, "out_of_range", "agents[0].v_max");
+  expect_error(
+      race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins", "v_max": -1}]})"), 422,
+      "out_of_range", "agents[0].v_max");
   std::string many = R"({"track": "hairpin", "agents": [)";
   for (int k = 0; k < 11; ++k) {
     many += (k ? "," : "") + std::string(R"({"id": "a)") + std::to_string(k) +
@@ -187,4 +191,31 @@ TEST_CASE("worker frames: header and body survive, EOF is reported") {
   ::close(fds[0]);
   CHECK_FALSE(read_frame(fds[1], &f));
   ::close(fds[1]);
+}
+
+TEST_CASE("error answers: the field's path, and when to retry a refusal") {
+  const Json plain =
+      Json::parse(error_body(api_error(400, "invalid_type", "expected a number", "x")));
+  CHECK(plain["error"]["code"] == "invalid_type");
+  CHECK(plain["error"]["field"] == "x");
+  CHECK_FALSE(plain["error"].contains("retry_after_ms"));  // not a refusal: no retry hint
+  CHECK(error_response(api_error(400, "invalid_type", "")).headers.empty());
+
+  const ApiError refused = with_retry_after(api_error(503, "overloaded", "busy"), 1234.2);
+  CHECK(Json::parse(error_body(refused))["error"]["retry_after_ms"] == 1235);  // rounded up
+  const Json ws = Json::parse(ws_error_text(Json(7), refused));
+  CHECK(ws["type"] == "error");
+  CHECK(ws["id"] == 7);
+  CHECK(ws["error"]["retry_after_ms"] == 1235);
+  // Retry-After is whole seconds, rounded up, at least 1.
+  const auto header = [](double ms) {
+    const auto r = error_response(with_retry_after(api_error(429, "too_many_requests", ""), ms));
+    REQUIRE(r.headers.size() == 1);
+    CHECK(r.headers[0].first == "Retry-After");
+    return r.headers[0].second;
+  };
+  CHECK(header(3) == "1");
+  CHECK(header(1000) == "1");
+  CHECK(header(1001) == "2");
+  CHECK(header(12500) == "13");
 }

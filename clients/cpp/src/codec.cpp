@@ -291,6 +291,9 @@ Error error_from_json(int status, const json& j, const std::string& body) {
   e.code = value_or<std::string>(*it, "code", "");
   e.message = value_or<std::string>(*it, "message", "");
   e.field = value_or<std::string>(*it, "field", "");
+  if (auto r = it->find("retry_after_ms"); r != it->end() && r->is_number()) {
+    e.retry_after_ms = r->get<double>();
+  }
   if (e.code.empty()) e.code = Error::bad_response;
   return e;
 }

@@ -22,6 +22,9 @@ struct Error {
   std::string message;  // human-readable
   std::string field;    // JSON path of the offending input, or empty
   std::string body;     // the raw answer text, when there was one
+  // A refusal under load (429 too_many_requests, 503 overloaded): the daemon's estimate of when a
+  // retry may be served [ms] (HTTP also sends it as Retry-After, whole seconds); 0 when none.
+  double retry_after_ms = 0;
 
   // Client-side codes (status 0): the daemon never sends these.
   static constexpr const char* connection_failed = "connection_failed";  // resolve/connect failed
