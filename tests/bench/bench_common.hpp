@@ -1,6 +1,13 @@
 #pragma once
 // What the daemon's benchmarks (bench_server.cpp, bench_load.cpp) share: a blocking Beast HTTP
-// client, the daemon's address, the two-agent race they drive, statistics and the machine's load.
+// client, the daemon's address, the daemon's launch and stop, the two-agent race they drive,
+// statistics and the machine's load.
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -8,12 +15,17 @@
 #include <boost/beast/http.hpp>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
+
+extern char** environ;
 
 namespace rapid::bench {
 
@@ -117,6 +129,75 @@ inline std::string race_definition() {
   return R"({"track": "hairpin",
     "agents": [{"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
                {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})";
+}
+
+inline std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// `exe serve --listen 127.0.0.1:0 ARGS...` (the daemon prints the port it got: no race for a free
+// port), stdout to `out`, stderr to `err`; waits up to 30 s for the port. Returns the pid, or -1
+// (said on stderr, prefixed by `tool`) when it could not start or exited first.
+inline pid_t spawn_daemon(const char* tool, const std::string& exe,
+                          const std::vector<std::string>& args, const std::string& out,
+                          const std::string& err, Endpoint* endpoint) {
+  std::vector<std::string> all = {exe, "serve", "--listen", "127.0.0.1:0"};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&actions, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, exe.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) {
+    std::fprintf(stderr, "%s: cannot start %s: %s\n", tool, exe.c_str(), std::strerror(rc));
+    return -1;
+  }
+  const auto t0 = Clock::now();
+  const std::string marker = "listening on ";
+  while (ms_since(t0) < 30000) {
+    int status = 0;
+    if (::waitpid(pid, &status, WNOHANG) == pid) {
+      std::fprintf(stderr, "%s: the daemon exited at start; its log (%s):\n%s\n", tool, err.c_str(),
+                   slurp(err).c_str());
+      return -1;
+    }
+    const std::string text = slurp(out);
+    if (const auto at = text.find(marker);
+        at != std::string::npos && text.find('\n', at) != std::string::npos) {
+      const auto from = at + marker.size();
+      if (parse_url(text.substr(from, text.find('\n', at) - from), endpoint)) return pid;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::fprintf(stderr, "%s: the daemon printed no port in 30 s\n", tool);
+  ::kill(pid, SIGKILL);
+  ::waitpid(pid, nullptr, 0);
+  return -1;
+}
+
+// SIGTERM, then SIGKILL after 20 s. Returns the exit code, -1 when it had to be killed.
+inline int terminate_daemon(const char* tool, pid_t pid) {
+  ::kill(pid, SIGTERM);
+  const auto t0 = Clock::now();
+  int status = 0;
+  while (::waitpid(pid, &status, WNOHANG) == 0) {
+    if (ms_since(t0) > 20000) {
+      std::fprintf(stderr, "%s: the daemon ignored SIGTERM for 20 s: SIGKILL\n", tool);
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+      return -1;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
 inline bool wait_healthy(const Endpoint& e, double timeout_ms) {

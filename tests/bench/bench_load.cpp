@@ -107,13 +107,6 @@ OJson summary(const std::vector<double>& v) {
                {"n", v.size()}};
 }
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 // ---------------------------------------------------------------------------------------------
 // The daemon under test and its processes.
 
@@ -157,46 +150,14 @@ class Daemon {
     const std::string out = log_dir + "/daemon." + std::to_string(runs_) + ".out";
     log_ = log_dir + "/daemon." + std::to_string(runs_) + ".log";
     // Debug level: the daemon logs every plan's handling time with the client's X-Request-Id.
-    std::vector<std::string> args = {exe,       "serve",  "--listen", "127.0.0.1:0", "--state-dir",
-                                     state_dir, "--demo", "off",      "--log-level", "debug"};
+    std::vector<std::string> args = {"--state-dir", state_dir,     "--demo",
+                                     "off",         "--log-level", "debug"};
     if (workers > 0) {
       args.push_back("--workers");
       args.push_back(std::to_string(workers));
     }
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, 2, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int rc = posix_spawn(&pid_, exe.c_str(), &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    if (rc != 0) {
-      std::fprintf(stderr, "bench_load: cannot start %s: %s\n", exe.c_str(), std::strerror(rc));
-      pid_ = -1;
-      return false;
-    }
-    const auto t0 = Clock::now();
-    const std::string marker = "listening on ";
-    while (ms_since(t0) < 30000) {
-      int status = 0;
-      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        std::fprintf(stderr, "bench_load: the daemon exited at start; its log (%s):\n%s\n",
-                     log_.c_str(), slurp(log_).c_str());
-        return false;
-      }
-      const std::string text = slurp(out);
-      if (const auto at = text.find(marker);
-          at != std::string::npos && text.find('\n', at) != std::string::npos) {
-        const auto from = at + marker.size();
-        if (parse_url(text.substr(from, text.find('\n', at) - from), endpoint)) return true;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    std::fprintf(stderr, "bench_load: the daemon printed no port in 30 s\n");
-    return false;
+    pid_ = spawn_daemon("bench_load", exe, args, out, log_, endpoint);
+    return pid_ > 0;
   }
 
   pid_t pid() const { return pid_; }
@@ -243,21 +204,9 @@ class Daemon {
   // SIGTERM, then SIGKILL after 20 s; the exit code (-1 if killed).
   int stop() {
     if (pid_ <= 0) return 0;
-    ::kill(pid_, SIGTERM);
-    const auto t0 = Clock::now();
-    int status = 0;
-    while (::waitpid(pid_, &status, WNOHANG) == 0) {
-      if (ms_since(t0) > 20000) {
-        std::fprintf(stderr, "bench_load: the daemon ignored SIGTERM for 20 s: SIGKILL\n");
-        ::kill(pid_, SIGKILL);
-        ::waitpid(pid_, &status, 0);
-        pid_ = -1;
-        return -1;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+    const int code = terminate_daemon("bench_load", pid_);
     pid_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return code;
   }
   ~Daemon() { stop(); }
 

@@ -112,66 +112,22 @@ class Daemon {
     if (!mkdtemp(pattern.data())) return false;
     dir_ = pattern;
     const std::string out = dir_ + "/daemon.out", err = dir_ + "/daemon.log";
-    std::vector<std::string> args = {exe,           "serve",         "--listen", "127.0.0.1:0",
-                                     "--state-dir", dir_ + "/state", "--demo",   "off"};
+    std::vector<std::string> args = {"--state-dir", dir_ + "/state", "--demo", "off"};
     if (workers > 0) {
       args.push_back("--workers");
       args.push_back(std::to_string(workers));
     }
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int rc = posix_spawn(&pid_, exe.c_str(), &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    if (rc != 0) {
-      std::fprintf(stderr, "bench_server: cannot start %s: %s\n", exe.c_str(), std::strerror(rc));
-      pid_ = -1;
-      return false;
-    }
-    const auto t0 = Clock::now();
-    const std::string marker = "listening on ";
-    while (ms_since(t0) < 30000) {
-      int status = 0;
-      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        std::fprintf(stderr, "bench_server: the daemon exited at start; its log (%s):\n%s\n",
-                     err.c_str(), slurp(err).c_str());
-        return false;
-      }
-      const std::string text = slurp(out);
-      if (const auto at = text.find(marker);
-          at != std::string::npos && text.find('\n', at) != std::string::npos) {
-        const auto from = at + marker.size();
-        if (parse_url(text.substr(from, text.find('\n', at) - from), endpoint)) return true;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    std::fprintf(stderr, "bench_server: the daemon printed no port in 30 s\n");
-    return false;
+    pid_ = spawn_daemon("bench_server", exe, args, out, err, endpoint);
+    return pid_ > 0;
   }
 
   // SIGTERM, then SIGKILL after 20 s; the temp dir goes unless `keep`.
   void stop(bool keep) {
     if (pid_ > 0) {
-      ::kill(pid_, SIGTERM);
-      const auto t0 = Clock::now();
-      int status = 0;
-      while (::waitpid(pid_, &status, WNOHANG) == 0) {
-        if (ms_since(t0) > 20000) {
-          std::fprintf(stderr, "bench_server: the daemon ignored SIGTERM for 20 s: SIGKILL\n");
-          ::kill(pid_, SIGKILL);
-          ::waitpid(pid_, &status, 0);
-          break;
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      }
-      if (WIFEXITED(status) && WEXITSTATUS(status) != 0) {
-        std::fprintf(stderr, "bench_server: the daemon exited with %d (log kept in %s)\n",
-                     WEXITSTATUS(status), dir_.c_str());
+      const int code = terminate_daemon("bench_server", pid_);
+      if (code != 0) {
+        std::fprintf(stderr, "bench_server: the daemon exited with %d (log kept in %s)\n", code,
+                     dir_.c_str());
         keep = true;
       }
       pid_ = -1;
@@ -182,12 +138,6 @@ class Daemon {
   ~Daemon() { stop(false); }
 
  private:
-  static std::string slurp(const std::string& path) {
-    std::ifstream in(path);
-    std::stringstream s;
-    s << in.rdbuf();
-    return s.str();
-  }
   pid_t pid_ = -1;
   std::string dir_;
 };
