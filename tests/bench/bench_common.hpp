@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
@@ -21,6 +22,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
@@ -129,6 +131,43 @@ inline std::string race_definition() {
   return R"({"track": "hairpin",
     "agents": [{"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
                {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})";
+}
+
+// The race's track as GET /api/v1/tracks/hairpin gives it, enough to place agents on it.
+struct Track {
+  std::vector<double> s;
+  std::vector<std::array<double, 2>> centerline;
+  double start_s = 0, finish_s = 0;
+  double max_half_width = 1;  // the widest side of the track [m]
+
+  // [px, py, v, theta] at arc length `at`, `lateral` to the left of the centerline.
+  std::vector<double> pose(double at, double lateral, double v) const {
+    std::size_t k = static_cast<std::size_t>(std::lower_bound(s.begin(), s.end(), at) - s.begin());
+    k = std::clamp<std::size_t>(k, 1, s.size() - 1);
+    const auto& a = centerline[k - 1];
+    const auto& b = centerline[k];
+    const double th = std::atan2(b[1] - a[1], b[0] - a[0]);
+    const double f = (at - s[k - 1]) / std::max(1e-9, s[k] - s[k - 1]);
+    const double x = a[0] + f * (b[0] - a[0]), y = a[1] + f * (b[1] - a[1]);
+    return {x - lateral * std::sin(th), y + lateral * std::cos(th), v, th};
+  }
+};
+
+// Throws std::runtime_error when the daemon does not give it.
+inline Track fetch_track(HttpClient& client, const std::string& name = "hairpin") {
+  const Answer a = client.request(http::verb::get, "/api/v1/tracks/" + name);
+  if (a.status != 200) throw std::runtime_error("GET /api/v1/tracks/" + name + ": " + a.body);
+  const auto t = nlohmann::json::parse(a.body);
+  Track track;
+  track.s = t.at("s").get<std::vector<double>>();
+  for (const auto& p : t.at("centerline")) track.centerline.push_back({p[0], p[1]});
+  track.start_s = t.at("start_s").get<double>();
+  track.finish_s = t.at("finish_s").get<double>();
+  for (const char* side : {"w_left", "w_right"}) {
+    for (const auto& w : t.at(side))
+      track.max_half_width = std::max(track.max_half_width, w.get<double>());
+  }
+  return track;
 }
 
 inline std::string slurp(const std::string& path) {

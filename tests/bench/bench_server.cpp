@@ -56,20 +56,13 @@
 
 #include "bench_common.hpp"
 
-extern char** environ;
-
 namespace {
 
 using namespace rapid::bench;
 
-namespace beast = boost::beast;
-namespace http = beast::http;
 namespace websocket = beast::websocket;
-namespace asio = boost::asio;
-using tcp = asio::ip::tcp;
 using Json = nlohmann::json;
 using OJson = nlohmann::ordered_json;
-using Clock = std::chrono::steady_clock;
 
 // ---------------------------------------------------------------------------------------------
 // Clients (Boost.Beast, synchronous: one connection per thread).
@@ -144,24 +137,6 @@ class Daemon {
 
 // ---------------------------------------------------------------------------------------------
 // The scenario: a two-agent race driven by its own plans.
-
-struct Track {
-  std::vector<double> s;
-  std::vector<std::array<double, 2>> centerline;
-  double start_s = 0, finish_s = 0;
-
-  // [px, py, v, theta] at arc length `at`, `lateral` to the left of the centerline.
-  std::vector<double> pose(double at, double lateral, double v) const {
-    std::size_t k = static_cast<std::size_t>(std::lower_bound(s.begin(), s.end(), at) - s.begin());
-    k = std::clamp<std::size_t>(k, 1, s.size() - 1);
-    const auto& a = centerline[k - 1];
-    const auto& b = centerline[k];
-    const double th = std::atan2(b[1] - a[1], b[0] - a[0]);
-    const double f = (at - s[k - 1]) / std::max(1e-9, s[k] - s[k - 1]);
-    const double x = a[0] + f * (b[0] - a[0]), y = a[1] + f * (b[1] - a[1]);
-    return {x - lateral * std::sin(th), y + lateral * std::cos(th), v, th};
-  }
-};
 
 const char* kAgents[2] = {"ego", "opp"};
 
@@ -394,15 +369,7 @@ class Bench {
  public:
   Bench(const Options& o, Endpoint e) : o_(o), e_(std::move(e)), admin_(e_) {}
 
-  void load_track() {
-    const Answer a = admin_.request(http::verb::get, "/api/v1/tracks/hairpin");
-    if (a.status != 200) throw std::runtime_error("GET /api/v1/tracks/hairpin: " + a.body);
-    const Json t = Json::parse(a.body);
-    track_.s = t.at("s").get<std::vector<double>>();
-    for (const auto& p : t.at("centerline")) track_.centerline.push_back({p[0], p[1]});
-    track_.start_s = t.at("start_s").get<double>();
-    track_.finish_s = t.at("finish_s").get<double>();
-  }
+  void load_track() { track_ = fetch_track(admin_); }
 
   std::string create_race() {
     const Answer a = admin_.request(http::verb::post, "/api/v1/races", race_definition());
