@@ -61,7 +61,7 @@ set_tests_properties(load_smoke PROPERTIES TIMEOUT 240 RUN_SERIAL TRUE)
 
 # The daemon's JSON mapping and worker framing (its internals, hence server/src).
 add_executable(test_server_json unit/test_server_json.cpp)
-target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server rapid::solver
+target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server rapid::solver rapid::io
                                                doctest::doctest nlohmann_json::nlohmann_json)
 target_include_directories(test_server_json PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
 add_test(NAME test_server_json COMMAND test_server_json)

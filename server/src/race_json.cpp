@@ -3,6 +3,7 @@
 #include <cmath>
 #include <set>
 
+#include "rapid/io/options_json.hpp"
 #include "rapid/solver/dynamics.hpp"
 
 namespace rapid::server {
@@ -23,6 +24,7 @@ void read_planner_options(ObjectReader& r, const Limits& limits, solver::Planner
   if (auto v = r.number("alpha_active")) o->alpha_active = *v;
   if (auto v = r.number("alpha_inactive")) o->alpha_inactive = *v;
   if (auto v = r.number("active_threshold_m2")) o->active_threshold_m2 = *v;
+  if (auto v = r.boolean("attract_inside_margin")) o->attract_inside_margin = *v;
   if (auto v = r.number("deadline_ms")) o->deadline_ms = *v;
   if (auto v = r.integer("max_iterations")) o->max_iterations = *v;
   if (auto v = r.number("tolerance")) o->tolerance = *v;
@@ -201,25 +203,6 @@ Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits,
   return def;
 }
 
-Json planner_options_json(const solver::PlannerOptions& o) {
-  return Json{{"horizon", o.horizon},
-              {"dt", o.dt},
-              {"d_min", o.d_min},
-              {"safety_margin", o.safety_margin},
-              {"alpha_active", o.alpha_active},
-              {"alpha_inactive", o.alpha_inactive},
-              {"active_threshold_m2", o.active_threshold_m2},
-              {"deadline_ms", o.deadline_ms},
-              {"max_iterations", o.max_iterations},
-              {"tolerance", o.tolerance},
-              {"warm_start", o.warm_start},
-              {"collision_prune_margin", o.collision_prune_margin},
-              {"seibr_max_rounds", o.seibr_max_rounds},
-              {"seibr_tolerance", o.seibr_tolerance},
-              {"seibr_alpha_s", o.seibr_alpha_s},
-              {"seibr_neighbourhood", o.seibr_neighbourhood}};
-}
-
 Json race_def_json(const RaceDef& def) {
   Json agents = Json::array();
   for (const auto& a : def.agents) {
@@ -238,7 +221,7 @@ Json race_def_json(const RaceDef& def) {
   }
   return Json{{"track", def.track},
               {"agents", std::move(agents)},
-              {"planner", planner_options_json(def.options)},
+              {"planner", io::planner_options_json(def.options)},
               {"simulation",
                {{"max_steps", def.sim.max_steps},
                 {"seed", def.sim.seed},

@@ -44,7 +44,6 @@ using TrackLookup = std::function<std::shared_ptr<const solver::Track>(const std
 Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits, const TrackLookup& tracks);
 // The definition with every default filled in: parse_race_def(race_def_json(d)) == d.
 Json race_def_json(const RaceDef& def);
-Json planner_options_json(const solver::PlannerOptions& options);
 
 struct PlanCall {
   int ego = 0;

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "metrics.hpp"
+#include "rapid/io/options_json.hpp"
 #include "rapid/solver/dynamics.hpp"
 #include "rapid/solver/options.hpp"
 #include "registry.hpp"
@@ -54,7 +55,7 @@ Json info_json(const Registry& registry) {
               {"api", "v1"},
               {"models", models},
               {"planners", {"rapid", "reactive", "seibr"}},
-              {"planner_defaults", planner_options_json(solver::PlannerOptions{})},
+              {"planner_defaults", io::planner_options_json(solver::PlannerOptions{})},
               {"simulation_defaults", {{"max_steps", 600}, {"seed", 1}, {"grid_jitter", 0.0}}},
               {"limits", limits_json(registry.config().limits)},
               {"workers", registry.workers()},

@@ -4,8 +4,10 @@ add_library(rapid_io
   src/svg.cpp
   src/race_log.cpp
   src/tournament_json.cpp
+  src/options_json.cpp
 )
 add_library(rapid::io ALIAS rapid_io)
 target_include_directories(rapid_io PUBLIC include)
-target_link_libraries(rapid_io PUBLIC rapid::solver PRIVATE nlohmann_json::nlohmann_json)
+# Public: options_json.hpp gives nlohmann::json (the daemon writes the same planner options).
+target_link_libraries(rapid_io PUBLIC rapid::solver nlohmann_json::nlohmann_json)
 target_compile_options(rapid_io PRIVATE -Wall -Wextra -Wno-unused-parameter)

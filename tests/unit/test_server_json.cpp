@@ -7,6 +7,7 @@
 #include "http_types.hpp"
 #include "json_in.hpp"
 #include "race_json.hpp"
+#include "rapid/io/options_json.hpp"
 #include "rapid/solver/builtin_tracks.hpp"
 #include "ws_message.hpp"
 
@@ -75,6 +76,42 @@ TEST_CASE("race definitions: defaults filled, round trip exact") {
   auto again = parse_race_def(j, Limits{}, lookup());
   REQUIRE(again.ok());
   CHECK(race_def_json(*again) == j);
+}
+
+TEST_CASE("race definitions: every planner option is read and written back") {
+  // Each option away from its default: what GET /api/v1/races/{id} and the race log write
+  // (io::planner_options_json) is what POST /api/v1/races reads, field for field.
+  const Json planner = {{"horizon", 7},
+                        {"dt", 0.05},
+                        {"d_min", 0.4},
+                        {"safety_margin", 0.15},
+                        {"alpha_active", 0.2},
+                        {"alpha_inactive", 0.01},
+                        {"active_threshold_m2", 3.0},
+                        {"attract_inside_margin", false},
+                        {"deadline_ms", 40.0},
+                        {"max_iterations", 45},
+                        {"tolerance", 1e-5},
+                        {"warm_start", false},
+                        {"collision_prune_margin", 0.75},
+                        {"seibr_max_rounds", 2},
+                        {"seibr_tolerance", 0.02},
+                        {"seibr_alpha_s", 0.5},
+                        {"seibr_neighbourhood", 4.0}};
+  Json body = Json::parse(kTwo);
+  body["planner"] = planner;
+  auto r = parse_race_def(body, Limits{}, lookup());
+  if (!r.ok()) FAIL(r.error().code << " " << r.error().field << " " << r.error().message);
+  CHECK_FALSE(r->options.attract_inside_margin);
+  CHECK(r->options.seibr_neighbourhood == 4.0);
+  const Json written = race_def_json(*r)["planner"];
+  CHECK(written == planner);
+  const Json defaults = rapid::io::planner_options_json(rapid::solver::PlannerOptions{});
+  for (const auto& [key, value] : defaults.items()) {
+    CAPTURE(key);
+    CHECK(planner.contains(key));  // this test sets every option the solver has
+    CHECK(value != planner[key]);  // away from its default
+  }
 }
 
 TEST_CASE("race definitions: every error names its field") {

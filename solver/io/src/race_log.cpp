@@ -7,6 +7,7 @@
 
 #include "json_util.hpp"
 
+#include "rapid/io/options_json.hpp"
 #include "rapid/io/svg.hpp"
 
 namespace rapid::io {
@@ -33,20 +34,6 @@ json track_json(const solver::Track& track, const std::string& label) {
               {"closed", track.closed()},   {"length", track.length()},
               {"start_s", track.start_s()}, {"finish_s", track.finish_s()},
               {"laps", track.laps()}};
-}
-
-json options_json(const solver::PlannerOptions& o) {
-  return json{{"horizon", o.horizon},
-              {"dt", o.dt},
-              {"d_min", o.d_min},
-              {"safety_margin", o.safety_margin},
-              {"alpha_active", o.alpha_active},
-              {"alpha_inactive", o.alpha_inactive},
-              {"active_threshold_m2", o.active_threshold_m2},
-              {"deadline_ms", o.deadline_ms},
-              {"max_iterations", o.max_iterations},
-              {"tolerance", o.tolerance},
-              {"warm_start", o.warm_start}};
 }
 
 json grid_json(const solver::SimOptions& s) {
@@ -82,8 +69,7 @@ json step_json(int index, const solver::SimStep& step) {
 
 // Simulator and SimSession describe their race with the same accessors.
 template <typename Race>
-std::string race_json_of(const Race& sim, const SimResult& result,
-                         const RaceJsonOptions& options) {
+std::string race_json_of(const Race& sim, const SimResult& result, const RaceJsonOptions& options) {
   const int n = static_cast<int>(result.agents.size());
   json agents = json::array(), finished = json::array(), finish_time = json::array(),
        offtrack = json::array(), fallbacks = json::array(), solve_ms = json::array(),
@@ -131,7 +117,7 @@ std::string race_json_of(const Race& sim, const SimResult& result,
            {"track", track_json(sim.track(), options.track_label)},
            {"seed", sim.sim_options().seed},
            {"max_steps", sim.sim_options().max_steps},
-           {"options", options_json(sim.options())},
+           {"options", planner_options_json(sim.options())},
            {"grid", grid_json(sim.sim_options())},
            {"agents", agents},
            {"winner", result.winner ? json(*result.winner) : json(nullptr)},

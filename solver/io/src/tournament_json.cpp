@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <thread>
 #include "json_util.hpp"
+#include "rapid/io/options_json.hpp"
 
 namespace rapid::io {
 
@@ -164,18 +165,7 @@ std::string tournament_json(const solver::Track& track, const solver::Tournament
       {"seed", o.seed},
       {"max_steps", o.max_steps},
       {"v_max_by_position", o.v_max_by_position},
-      {"options",
-       {{"horizon", p.horizon},
-        {"dt", p.dt},
-        {"d_min", p.d_min},
-        {"safety_margin", p.safety_margin},
-        {"alpha_active", p.alpha_active},
-        {"alpha_inactive", p.alpha_inactive},
-        {"active_threshold_m2", p.active_threshold_m2},
-        {"deadline_ms", p.deadline_ms},
-        {"max_iterations", p.max_iterations},
-        {"tolerance", p.tolerance},
-        {"warm_start", p.warm_start}}},
+      {"options", planner_options_json(p)},
       {"sampling",
        {{"leader_s_min", s.leader_s_min},
         {"leader_s_max", s.leader_s_max},
