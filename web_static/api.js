@@ -15,8 +15,9 @@ export class ApiError extends Error {
 
 const BASE = "/api/v1";
 
-// The bearer token of a daemon that wants one (GET /api/v1/info says token_required); kept for
-// this tab only.
+// The bearer token of a daemon that wants one (GET /api/v1/info says token_required, and
+// reads_protected when reading needs it too); kept for this tab only, sent with every request
+// and, as ?token= (browsers cannot set WebSocket headers), on the stream.
 let token = sessionStorage.getItem("rapid.token") || "";
 export function setToken(t) {
   token = t;
@@ -26,7 +27,7 @@ export function hasToken() { return token !== ""; }
 
 async function request(method, path, body, { text = false } = {}) {
   const init = { method, headers: {} };
-  if (token && method !== "GET") init.headers.Authorization = `Bearer ${token}`;
+  if (token) init.headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) {
     init.headers["Content-Type"] = "application/json";
     init.body = JSON.stringify(body);
@@ -119,7 +120,8 @@ export class RaceWatcher {
   connect() {
     if (this.closed) return;
     const scheme = location.protocol === "https:" ? "wss" : "ws";
-    const url = `${scheme}://${location.host}${BASE}/races/${encodeURIComponent(this.raceId)}/stream`;
+    const query = token ? `?token=${encodeURIComponent(token)}` : "";
+    const url = `${scheme}://${location.host}${BASE}/races/${encodeURIComponent(this.raceId)}/stream${query}`;
     const socket = new WebSocket(url);
     this.socket = socket;
     socket.onopen = () => {

@@ -63,20 +63,40 @@ async function attempt(what, fn) {
   }
 }
 
+// Set once connect() got past the token: the page is running (polling, watching).
+let started = false;
+
 async function connect() {
   try {
-    app.info = await api.info();
-    const t = await api.tracks();
-    app.trackList = t.tracks;
-    setConnection(true);
+    app.info = await api.info();  // open even when the daemon protects reads
   } catch (e) {
     setConnection(false, e.message);
     setTimeout(connect, 3000);
     return;
   }
-  fillForm();
-  // A daemon off loopback wants a bearer token on every change (creating, simulating).
+  // A daemon off loopback wants a bearer token on every change (creating, simulating); one that
+  // protects reads wants it before anything can be shown.
   $("token-form").hidden = !app.info.token_required;
+  if (app.info.reads_protected && !hasToken()) {
+    setConnection(true);
+    showError("This daemon protects reads: enter its bearer token at the top right to watch races.");
+    return;  // the token form calls connect() again
+  }
+  try {
+    const t = await api.tracks();
+    app.trackList = t.tracks;
+    setConnection(true);
+  } catch (e) {
+    if (e.status === 401) {
+      showError("The daemon refused the token: enter the right one at the top right.");
+      return;
+    }
+    setConnection(false, e.message);
+    setTimeout(connect, 3000);
+    return;
+  }
+  started = true;
+  fillForm();
   if (app.info.token_required && !hasToken()) {
     showError("This daemon wants a bearer token for changes: enter it at the top right (watching works without).");
   }
@@ -166,6 +186,7 @@ $("token-form").addEventListener("submit", (ev) => {
   setToken($("token").value.trim());
   $("token").value = "";
   clearError();
+  if (!started) connect();  // a daemon that protects reads: now the page can start
 });
 $("agent-count").addEventListener("input", renderAgentRows);
 $("model-select").addEventListener("change", renderAgentRows);

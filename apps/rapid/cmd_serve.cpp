@@ -23,6 +23,9 @@ void add_serve_command(CLI::App& app, int* code) {
   cmd->add_option("--token", options->token,
                   "bearer token required on mutating routes (default $RAPID_TOKEN); required "
                   "when listening off loopback");
+  cmd->add_flag("--protect-reads", options->protect_reads,
+                "reads need the token too (races, logs, tracks, metrics, the stream); /healthz, "
+                "/api/v1/info and the dashboard's files stay open");
   cmd->add_option("--workers", *workers, "solver worker processes (default: one per core)");
   cmd->add_option("--web-root", options->web_root, "the dashboard's files (default web_static/)");
   cmd->add_option("--demo", *demo, "create the demo race when the state is empty (on|off)")

@@ -522,7 +522,8 @@ class RaceStream:
         ``race_deleted``, ``error``. ``from_seq`` >= 1 first replays the recorded log from that
         seq (those messages carry ``"replay": true``; 1: the whole log); 0 (or None): live
         events only. Ends when the daemon closes the connection or after ``race_deleted``;
-        ``timeout`` (seconds without a message) ends it too. Watching needs no token."""
+        ``timeout`` (seconds without a message) ends it too. Watching needs no token
+        unless the daemon protects reads (then the stream itself needs it)."""
         msg: Dict[str, Any] = {"type": "watch"}
         if from_seq is not None:
             msg["from"] = from_seq

@@ -13,6 +13,7 @@ Expected<bool> read_config_json(std::string_view text, ServerConfig* config) {
   if (auto v = top.string("web_root")) config->web_root = *v;
   if (auto v = top.integer("workers")) config->workers = *v;
   if (auto v = top.boolean("demo")) config->demo = *v;
+  if (auto v = top.boolean("protect_reads")) config->protect_reads = *v;
   if (top.has("token")) {
     top.fail(api_error(400, "unknown_field",
                        "the token is not read from the config file: use --token or RAPID_TOKEN",

@@ -40,9 +40,12 @@ struct ServerConfig {
   std::string listen = "127.0.0.1:8080";
   std::string state_dir;  // default: $XDG_STATE_HOME/rapid or ~/.local/state/rapid
   std::string token;      // bearer token for mutating routes (required off loopback)
-  std::string web_root;   // the dashboard's files; default: web_static next to the sources
-  int workers = 0;        // solver worker processes; 0: one per core
-  bool demo = true;       // create the built-in demo race when the state is empty
+  // With a token: reads need it too (races, logs, tracks, metrics, the WebSocket stream); only
+  // /healthz, /api/v1/info, /api/v1/openapi.json and the dashboard's files stay open.
+  bool protect_reads = false;
+  std::string web_root;  // the dashboard's files; default: web_static next to the sources
+  int workers = 0;       // solver worker processes; 0: one per core
+  bool demo = true;      // create the built-in demo race when the state is empty
   Limits limits;
 };
 

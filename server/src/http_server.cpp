@@ -452,7 +452,14 @@ struct HttpServer::Impl {
         return;
       }
       if (websocket::is_upgrade(req)) {
-        if (auto race = router->stream_race(request.path)) {
+        if (auto race = router->stream_race(request.path);
+            race && router->reads_protected() && !router->authorized(request)) {
+          HttpResponse r = error_response(api_error(401, "unauthorized",
+                                                    "this daemon protects reads: the stream needs "
+                                                    "?token= (or the Authorization header)"));
+          r.headers.emplace_back("WWW-Authenticate", "Bearer");
+          write_response(ioc, stream, r, false, request.request_id);
+        } else if (race) {
           serve_websocket(ioc, stream, std::move(req), *race, router->authorized(request),
                           request.request_id);
         } else {

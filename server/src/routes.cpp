@@ -50,16 +50,18 @@ Json info_json(const Registry& registry) {
                                          {"omega_max", l.omega_max},
                                          {"radius", l.radius}}}};
   }
-  return Json{{"name", "rapid"},
-              {"version", RAPID_VERSION},
-              {"api", "v1"},
-              {"models", models},
-              {"planners", {"rapid", "reactive", "seibr"}},
-              {"planner_defaults", io::planner_options_json(solver::PlannerOptions{})},
-              {"simulation_defaults", {{"max_steps", 600}, {"seed", 1}, {"grid_jitter", 0.0}}},
-              {"limits", limits_json(registry.config().limits)},
-              {"workers", registry.workers()},
-              {"token_required", !registry.config().token.empty()}};
+  return Json{
+      {"name", "rapid"},
+      {"version", RAPID_VERSION},
+      {"api", "v1"},
+      {"models", models},
+      {"planners", {"rapid", "reactive", "seibr"}},
+      {"planner_defaults", io::planner_options_json(solver::PlannerOptions{})},
+      {"simulation_defaults", {{"max_steps", 600}, {"seed", 1}, {"grid_jitter", 0.0}}},
+      {"limits", limits_json(registry.config().limits)},
+      {"workers", registry.workers()},
+      {"token_required", !registry.config().token.empty()},
+      {"reads_protected", registry.config().protect_reads && !registry.config().token.empty()}};
 }
 
 std::string content_type_of(const std::filesystem::path& p) {
@@ -76,11 +78,13 @@ std::string content_type_of(const std::filesystem::path& p) {
 
 }  // namespace
 
-Router::Router(Registry* registry, Metrics* metrics, std::string web_root, std::string token)
+Router::Router(Registry* registry, Metrics* metrics, std::string web_root, std::string token,
+               bool protect_reads)
     : registry_(registry),
       metrics_(metrics),
       web_root_(std::move(web_root)),
-      token_(std::move(token)) {
+      token_(std::move(token)),
+      protect_reads_(protect_reads) {
   Registry& reg = *registry_;
   auto add = [&](std::string method, std::string pattern, bool mutating, std::string summary,
                  std::string req, std::string res, std::function<HttpResponse(HttpRequest&)> h,
@@ -278,9 +282,15 @@ HttpResponse Router::handle(HttpRequest& request) const {
     }
     return error_response(api_error(404, "not_found", "no route " + request.path));
   }
-  if (route->mutating && !authorized(request)) {
+  // What stays open when reads are protected: liveness and what a client needs to learn that
+  // it needs a token (info says reads_protected) and how to talk to the daemon.
+  const bool open_read = route->pattern == "/healthz" || route->pattern == "/api/v1/info" ||
+                         route->pattern == "/api/v1/openapi.json";
+  if ((route->mutating || (reads_protected() && !open_read)) && !authorized(request)) {
     HttpResponse r = error_response(
-        api_error(401, "unauthorized", "this route needs 'Authorization: Bearer <token>'"));
+        api_error(401, "unauthorized",
+                  route->mutating ? "this route needs 'Authorization: Bearer <token>'"
+                                  : "this daemon protects reads: 'Authorization: Bearer <token>'"));
     r.headers.emplace_back("WWW-Authenticate", "Bearer");
     return r;
   }

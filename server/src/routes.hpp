@@ -30,12 +30,17 @@ struct Route {
 
 class Router {
  public:
-  Router(Registry* registry, Metrics* metrics, std::string web_root, std::string token);
+  // protect_reads: every route but /healthz, /api/v1/info and /api/v1/openapi.json needs the
+  // token (mutating routes always do, when there is one).
+  Router(Registry* registry, Metrics* metrics, std::string web_root, std::string token,
+         bool protect_reads = false);
   // Matches and runs a route (404 / 405 / 401 as JSON errors); static files under web_root.
   HttpResponse handle(HttpRequest& request) const;
   // The WebSocket route's race id if `path` is one, else nullopt.
   std::optional<std::string> stream_race(const std::string& path) const;
   bool authorized(const HttpRequest& request) const;
+  // Reads need the token too: the WebSocket stream is refused 401 before the upgrade without it.
+  bool reads_protected() const { return protect_reads_ && !token_.empty(); }
   const std::vector<Route>& routes() const { return routes_; }
   Json openapi() const;
 
@@ -47,6 +52,7 @@ class Router {
   Metrics* metrics_;
   std::string web_root_;
   std::string token_;
+  bool protect_reads_ = false;
   std::vector<Route> routes_;
 };
 

@@ -103,6 +103,11 @@ int serve(const ServeOptions& options) {
     spdlog::critical("--listen wants HOST:PORT, got '{}'", config.listen);
     return 2;
   }
+  if (options.protect_reads) config.protect_reads = true;
+  if (config.protect_reads && config.token.empty()) {
+    spdlog::critical("protect_reads needs a bearer token: --token or RAPID_TOKEN");
+    return 2;
+  }
   if (!is_loopback(host) && config.token.empty()) {
     spdlog::critical("listening on {} (not loopback) needs a bearer token: --token or RAPID_TOKEN",
                      host);
@@ -130,7 +135,7 @@ int serve(const ServeOptions& options) {
     auto demo = reg.create_race(demo_race(), std::string("demo"));
     if (!demo) spdlog::error("the demo race could not be created: {}", demo.error().message);
   }
-  Router router(&reg, &metrics, config.web_root, config.token);
+  Router router(&reg, &metrics, config.web_root, config.token, config.protect_reads);
   HttpServer server(config, &router, &reg, &metrics);
   if (auto ok = server.listen(host, port); !ok) {
     spdlog::critical("{}", ok.error().message);

@@ -393,6 +393,47 @@ test("export the race as SVG and JSON", async () => {
   noProblems();
 });
 
+test("a daemon that protects reads: the page asks for the token, then watches the race live", async () => {
+  const TOKEN = "browser-t0ken";
+  const guarded = await startDaemon(["--token", TOKEN, "--protect-reads", "--demo", "off"]);
+  const p2 = await browser.context.newPage();
+  const problems = [];
+  p2.on("console", (m) => { if (m.type() === "error") problems.push(`console error: ${m.text()}`); });
+  p2.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+  const wait = (fn, arg) => p2.waitForFunction(fn, arg, { timeout: 30000, polling: 100 });
+  try {
+    const { race_id: id } = await api(guarded.base, "POST", "/races", {
+      track: "hairpin",
+      agents: [{ id: "ego", model: "dubins", v_max: 2.4, planner: "rapid" },
+               { id: "opp", model: "dubins", v_max: 2.5, planner: "reactive" }],
+    }, TOKEN);
+    const states = { ego: [2.5, 0.35, 1.0, 0.0], opp: [1.3, -0.35, 1.0, 0.0] };
+    await api(guarded.base, "POST", `/races/${id}/plan`, { stamp: 0, states, ego: "ego" }, TOKEN);
+    await assert.rejects(api(guarded.base, "GET", "/races"), /401/);  // reads are protected
+
+    await p2.goto(`${guarded.base}/#race=${id}`);
+    await p2.waitForSelector("#error:not([hidden])");
+    assert.match(await p2.textContent("#error-text"), /protects reads/);
+    assert.ok(await p2.isVisible("#token-form"), "the token form is shown");
+    assert.equal(await p2.textContent("#race-title"), "", "nothing of the race before the token");
+
+    await p2.fill("#token", TOKEN);
+    await p2.click("#token-form button[type=submit]");
+    await wait((x) => document.querySelector("#race-title").textContent.includes(x), id);
+    await wait(() => document.querySelectorAll("#track-view [data-agent]").length === 2);
+    await wait(() => document.querySelector("#mode-line").dataset.live === "yes");  // the stream took ?token=
+    // A plan served now reaches the page over the stream.
+    await api(guarded.base, "POST", `/races/${id}/plan`, { stamp: 0.1, states, ego: "opp" }, TOKEN);
+    await wait(() => Number(document.querySelector("#solve-plot").dataset.points) >= 2);
+    await screenshot(p2, "11-reads-protected");
+    assert.deepEqual(problems, [], `the page logged errors:\n${problems.join("\n")}`);
+  } finally {
+    await p2.close();
+    await guarded.stop();
+  }
+  noProblems();
+});
+
 test("the page says so when the daemon is unreachable", async () => {
   await page.click("#btn-live");
   browser.allowNetworkErrors(true);

@@ -40,7 +40,7 @@ function freePort() {
   });
 }
 
-export async function startDaemon() {
+export async function startDaemon(extraArgs = []) {
   const bin = rapidBinary();
   const port = await freePort();
   const stateDir = fs.mkdtempSync(path.join(os.tmpdir(), "rapid-browser-state-"));
@@ -48,7 +48,8 @@ export async function startDaemon() {
   fs.mkdirSync(ARTIFACTS, { recursive: true });
   const log = fs.openSync(logPath, "w");
   const child = spawn(bin, ["serve", "--listen", `127.0.0.1:${port}`, "--state-dir", stateDir,
-                            "--web-root", path.join(REPO, "web_static"), "--log-level", "warn"],
+                            "--web-root", path.join(REPO, "web_static"), "--log-level", "warn",
+                            ...extraArgs],
                       { stdio: ["ignore", log, log] });
   const base = `http://127.0.0.1:${port}`;
   const deadline = Date.now() + 20000;
@@ -107,10 +108,12 @@ export async function startBrowser() {
   };
 }
 
-export async function api(base, method, route, body) {
+export async function api(base, method, route, body, token = "") {
+  const headers = body === undefined ? {} : { "Content-Type": "application/json" };
+  if (token) headers.Authorization = `Bearer ${token}`;
   const r = await fetch(`${base}/api/v1${route}`, {
     method,
-    headers: body === undefined ? {} : { "Content-Type": "application/json" },
+    headers,
     body: body === undefined ? undefined : JSON.stringify(body),
   });
   const text = await r.text();

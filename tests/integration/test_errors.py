@@ -12,7 +12,7 @@ from typing import Any, Dict, List, Optional, Sequence, Union
 
 from checks import HAIRPIN_GRID
 from harness import (REPO, Daemon, DaemonTestCase, RapidClient, RapidError, Track, curl,
-                     have_websocket, serve_help)
+                     find_binary, have_websocket, serve_help)
 
 DATA = os.path.join(REPO, "tests", "data")
 GOOD_AGENTS = [{"id": "a0", "model": "dubins", "v_max": 2.4},
@@ -733,6 +733,108 @@ class TokenTest(ErrorAssertions, unittest.TestCase):
             self.assertEqual((msg["type"], msg["id"]), ("plan", 1), msg)
         finally:
             conn.close()
+
+
+
+class ProtectReadsTest(ErrorAssertions, unittest.TestCase):
+    """--protect-reads (or "protect_reads": true in the config): with a token, reads need it
+    too; only /healthz, /api/v1/info, /api/v1/openapi.json and the dashboard's files stay open."""
+
+    TOKEN = "r3ads-too"
+
+    @classmethod
+    def setUpClass(cls) -> None:
+        cls.daemon = Daemon(args=["--token", cls.TOKEN, "--protect-reads"])
+        cls.daemon.start()
+        cls.client = cls.daemon.client()
+        cls.authed = cls.daemon.client(token=cls.TOKEN)
+        cls.race_id = cls.authed.create_race(track="hairpin", agents=GOOD_AGENTS)
+        cls.authed.plan(cls.race_id, {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]})
+
+    @classmethod
+    def tearDownClass(cls) -> None:
+        cls.client.close()
+        cls.authed.close()
+        cls.daemon.close()
+
+    READS = ["/api/v1/races", "/api/v1/races/{id}", "/api/v1/races/{id}/log",
+             "/api/v1/races/{id}/simulation", "/api/v1/tracks", "/api/v1/tracks/hairpin",
+             "/metrics"]
+
+    def test_reads_need_the_token(self):
+        for route in self.READS:
+            path = route.replace("{id}", self.race_id)
+            with self.subTest(path=path):
+                err = self.assertApiError(401, "unauthorized", "GET", path)
+                self.assertIn("protects reads", err["message"])
+                status, headers, _ = self.client.request_raw("GET", path)
+                self.assertEqual(headers.get("www-authenticate"), "Bearer")
+                status, _, payload = self.authed.request_raw("GET", path)
+                self.assertEqual(status, 200, payload[:300])
+                status, _, payload = self.client.request_raw("GET", path,
+                                                             query={"token": self.TOKEN})
+                self.assertEqual(status, 200, payload[:300])
+                status, _, _ = self.client.request_raw("GET", path, query={"token": "wrong"})
+                self.assertEqual(status, 401)
+        # Writes still need it, of course.
+        self.assertApiError(401, "unauthorized", "DELETE", f"/api/v1/races/{self.race_id}")
+
+    def test_what_stays_open(self):
+        self.assertEqual(self.client.health()["status"], "ok")
+        info = self.client.info()
+        self.assertTrue(info["token_required"])
+        self.assertTrue(info["reads_protected"])
+        self.assertIn("paths", self.client.openapi())
+        status, _, payload = self.client.request_raw("GET", "/")
+        self.assertEqual(status, 200)
+        self.assertIn(b"<html", payload[:500].lower())
+
+    @unittest.skipUnless(have_websocket(), "no websocket module")
+    def test_the_stream_needs_the_token_before_the_upgrade(self):
+        import websocket
+
+        url = f"ws://127.0.0.1:{self.daemon.port}/api/v1/races/{self.race_id}/stream"
+        with self.assertRaises(websocket.WebSocketBadStatusException) as ctx:
+            websocket.create_connection(url, timeout=30)
+        self.assertEqual(ctx.exception.status_code, 401)
+        conn = websocket.create_connection(url + "?token=" + self.TOKEN, timeout=30)
+        try:
+            conn.send(json.dumps({"type": "watch", "id": 1, "from": 1}))
+            msg = json.loads(conn.recv())
+            self.assertEqual(msg.get("replay"), True, msg)
+        finally:
+            conn.close()
+
+    def test_protect_reads_without_a_token_is_refused_at_start(self):
+        import subprocess
+        import tempfile
+
+        binary = find_binary()
+        with tempfile.TemporaryDirectory() as state:
+            env = {k: v for k, v in os.environ.items() if k != "RAPID_TOKEN"}
+            out = subprocess.run([binary, "serve", "--listen", "127.0.0.1:0", "--state-dir", state,
+                                  "--protect-reads"], capture_output=True, text=True, timeout=60,
+                                 env=env)
+        self.assertEqual(out.returncode, 2, out.stdout + out.stderr)
+        self.assertIn("protect_reads needs a bearer token", out.stdout + out.stderr)
+
+    def test_from_the_config_file(self):
+        with Daemon(config={"protect_reads": True}, args=["--token", self.TOKEN]) as d:
+            c = d.client()
+            try:
+                self.assertTrue(c.info()["reads_protected"])
+                with self.assertRaises(RapidError) as ctx:
+                    c.races()
+                self.assertEqual((ctx.exception.status, ctx.exception.code), (401, "unauthorized"))
+            finally:
+                c.close()
+        with Daemon(args=["--token", self.TOKEN]) as d:  # the default: reads open
+            c = d.client()
+            try:
+                self.assertFalse(c.info()["reads_protected"])
+                c.races()
+            finally:
+                c.close()
 
 
 if __name__ == "__main__":

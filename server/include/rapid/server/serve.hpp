@@ -14,6 +14,7 @@ struct ServeOptions {
   std::optional<int> workers;
   std::string web_root;
   std::optional<bool> demo;
+  bool protect_reads = false;  // or the config's protect_reads (ServerConfig)
   std::string log_level = "info";
 };
 
