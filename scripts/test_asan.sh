@@ -17,7 +17,8 @@
 # timeouts and deadlines (tests/support/timeout_scale.hpp, tests/integration/harness.py);
 # load_smoke runs at a quarter of its rate with four times its deadlines (below).
 #
-# Wall time: 16 min for the tests on this 2-core machine (the build/asan build ~40 min, once).
+# Wall time on this 2-core machine: ~12 min for the tests and load_smoke; the build/asan build
+# ~45-60 min once (a fresh clone: 61 min in all, 2026-12-14, the machine shared).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 reports_root="$repo/build/asan/sanitizer-reports"
