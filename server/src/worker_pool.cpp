@@ -198,16 +198,18 @@ void WorkerPool::reader(int index) {
           --w.in_flight;
         }
       }
-      if (header.value("skipped", false)) ++skipped_;
+      const bool skipped = header.value("skipped", false);
+      if (skipped) ++skipped_;
       if (!p) continue;
       // The worker answers in order: this request kept it busy from when it was sent or the
-      // previous answer came, whichever is later. Only plans are averaged (opening a race builds
-      // its track, once).
+      // previous answer came, whichever is later. Only solved plans are averaged (opening a race
+      // builds its track, once; a skipped plan took no solve and would make the worker look
+      // faster than it is to admission).
       const auto now = std::chrono::steady_clock::now();
       const double busy_ms =
           std::chrono::duration<double, std::milli>(now - std::max(p->sent, w.last_reply)).count();
       w.last_reply = now;
-      if (p->plan) {
+      if (p->plan && !skipped) {
         const double average = w.service_ms.load();
         w.service_ms = average == 0 ? busy_ms : 0.9 * average + 0.1 * busy_ms;
       }
