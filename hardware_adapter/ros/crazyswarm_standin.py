@@ -207,7 +207,8 @@ def main():
 
     def write_summary():
         with lock:
-            out = {"min_pair_flying": state["min_pair"], "emergency": state["emergency"],
+            out = {"min_pair_flying": state["min_pair"],
+                   "min_pair_at": state.get("min_pair_at"), "emergency": state["emergency"],
                    "tf_published": state["tf_published"], "drones": {}}
             for d in drones.values():
                 out["drones"][d.name] = {
@@ -251,7 +252,12 @@ def main():
             for i in range(len(flying)):
                 for j in range(i + 1, len(flying)):
                     dist = math.hypot(flying[i].p[0] - flying[j].p[0], flying[i].p[1] - flying[j].p[1])
-                    state["min_pair"] = min(state["min_pair"], dist)
+                    if dist < state["min_pair"]:
+                        # Where and when: what a failed separation check needs to be understood.
+                        state["min_pair"] = dist
+                        state["min_pair_at"] = {
+                            "t": time.monotonic(), flying[i].name: list(flying[i].p),
+                            flying[j].name: list(flying[j].p)}
         if not state["frozen"]:
             tf_pub.publish(msg)
             state["tf_published"] += 1

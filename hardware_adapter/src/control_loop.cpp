@@ -96,6 +96,26 @@ const AgentConfig* ControlLoop::agent(const std::string& id) const {
   return nullptr;
 }
 
+std::optional<std::string> ControlLoop::in_the_way(const std::string& id, const Pose& from,
+                                                   const Vec3& to) const {
+  // Two drones' radius (0.15 m each) and a margin for the lag between waypoint and drone.
+  constexpr double kClearance = 0.45;
+  const double dx = to.x - from.x, dy = to.y - from.y;
+  const double len2 = dx * dx + dy * dy;
+  for (const auto& [other, e] : estimators_) {
+    if (other == id || !e.has_pose()) continue;
+    const Pose& q = e.pose();
+    if (q.z < 0.5 * config_.safety.z_min) continue;  // down: nothing to fly into
+    const double t =
+        len2 > 0 ? std::clamp(((q.x - from.x) * dx + (q.y - from.y) * dy) / len2, 0.0, 1.0) : 0.0;
+    // t == 0: the other drone is behind (or beside) where this one starts; moving on takes it
+    // no closer.
+    const double gap = std::hypot(from.x + t * dx - q.x, from.y + t * dy - q.y);
+    if (t > 0.0 && gap < kClearance) return other;
+  }
+  return std::nullopt;
+}
+
 bool ControlLoop::finished(const std::string& id) const {
   for (const auto& c : controlled_)
     if (c.id == id) return c.finished;
@@ -316,6 +336,13 @@ void ControlLoop::race_period(double now) {
       const double d = std::hypot(p.x - c.park->x, p.y - c.park->y);
       if (d < 0.1 || now - c.park_since > 5.0) {
         land(c, "finished the race");
+      } else if (auto in_way = in_the_way(c.id, p, *c.park)) {
+        // The way to the slot is a straight line that no planner checks: wait (hover where it
+        // is, an obstacle the racing drones' plans avoid) until the drone on it has landed or
+        // moved on. A drone that crossed the line beside another one's slot otherwise flew
+        // over that drone as it landed (4 cm apart in a ROS end-to-end race).
+        record(hold(c, "finished: waiting, its way to the landing slot is taken",
+                    *in_way + " is on it"));
       } else {
         record(follow(c, *c.park, "finished: to its landing slot", fmt::format("{:.2f} m", d)));
       }

@@ -213,7 +213,7 @@ TEST_CASE("ROS: the three-drone race end to end") {
         CHECK(std::hypot(dr[a]["final"][0].get<double>() - dr[b]["final"][0].get<double>(),
                          dr[a]["final"][1].get<double>() - dr[b]["final"][1].get<double>()) > 0.4);
   const double closest = f.summary["min_pair_flying"].get<double>();
-  MESSAGE("closest pair of flying drones " << closest << " m");
+  MESSAGE("closest pair of flying drones " << closest << " m: " << f.summary["min_pair_at"].dump());
   CHECK(closest > 0.3);  // radius 0.15 m each: no contact
 }
 

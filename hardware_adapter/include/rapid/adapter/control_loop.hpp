@@ -93,6 +93,10 @@ class ControlLoop {
   void send(Controlled& c, const Vec3& target_track, Decision* d);
   void record(const Decision& d);
   double mocap_age(const std::string& id, double now) const;
+  // Another airborne agent within the clearance of the straight way from `from` to `to` (a
+  // finished drone's way to its landing slot), if any.
+  std::optional<std::string> in_the_way(const std::string& id, const Pose& from,
+                                        const Vec3& to) const;
   std::optional<std::string> observed_stale(double now, double limit) const;
 
   AdapterConfig config_;
