@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The dashboard's browser tests: installs what is missing (Debian's chromium, Node.js and npm with
-# apt; playwright-core from the lock file with npm ci), then runs them against the real daemon.
+# apt; playwright-core from the lock file with npm ci, after checking that its engines accept this
+# Node.js), then runs them against the real daemon.
 # Screenshots, the exported SVG/JSON and the daemon's log land in tests/browser/artifacts/.
 #
 #   tests/browser/run.sh                      # all tests
@@ -11,28 +12,15 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
 
-as_root() {
-  if [ "$(id -u)" -eq 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo "$@"; else
-    echo "run.sh: need root or sudo to install $*" >&2; exit 1; fi
-}
-
-missing=()
-[ -x /usr/bin/chromium ] || missing+=(chromium)
-command -v node >/dev/null || missing+=(nodejs)
-command -v npm >/dev/null || missing+=(npm)
-if [ "${#missing[@]}" -gt 0 ]; then
-  echo "run.sh: installing ${missing[*]} with apt"
-  as_root env DEBIAN_FRONTEND=noninteractive apt-get update -q
-  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
-fi
-
-node_major="$(node -p 'process.versions.node.split(".")[0]')"
-if [ "$node_major" -lt 18 ]; then
-  echo "run.sh: Node.js $(node --version) is too old (the tests need 18 or newer)" >&2
-  exit 1
+# Chromium, Node.js and npm from Debian (scripts/install_deps.sh --tests: the one package list).
+if [ ! -x /usr/bin/chromium ] || ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  "$repo/scripts/install_deps.sh" --tests
 fi
 
 cd "$here"
+# The locked playwright-core must accept this Node.js (its engines field): say so clearly here
+# rather than let Playwright fail inside the tests.
+node check_node.mjs
 # npm ci when playwright-core is missing or not the lock file's version.
 want="$(node -p 'require("./package-lock.json").packages["node_modules/playwright-core"].version')"
 have="$(node -p 'try { require("./node_modules/playwright-core/package.json").version } catch { "" }')"
@@ -53,6 +41,6 @@ export RAPID_BIN
 echo "run.sh: daemon $RAPID_BIN, browser /usr/bin/chromium ($(/usr/bin/chromium --version 2>/dev/null || echo '?'))"
 
 status=0
-node --test --test-concurrency=1 --test-reporter=spec "$@" dashboard.test.mjs || status=$?
+node --test --test-concurrency=1 --test-reporter=spec "$@" check_node.test.mjs dashboard.test.mjs || status=$?
 echo "run.sh: screenshots and exports in $here/artifacts/"
 exit "$status"
