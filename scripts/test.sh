@@ -2,6 +2,7 @@
 # The README's test command: installs what is missing, builds Release and runs the default suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+scripts/install_deps.sh --tests
 scripts/build.sh
 status=0
 ctest --preset release -j "$(nproc)" --timeout 600 "$@" || status=$?
