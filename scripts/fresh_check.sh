@@ -27,14 +27,14 @@ if [ "${1:-}" = "--inside" ]; then
     port=$3
     base="http://127.0.0.1:$port"
     t0=$(date +%s%N)
-    scripts/demo.sh --listen "127.0.0.1:$port" >/root/demo.log 2>&1 &
+    # demo.sh's own output (apt, the build, the daemon's log) goes to the outer log as it comes
+    scripts/demo.sh --listen "127.0.0.1:$port" 2>&1 &
     pid=$!
     stop_daemon() { kill "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; }
     trap stop_daemon EXIT
     until curl -sf "$base/healthz" >/root/health.json 2>/dev/null; do
       if ! kill -0 "$pid" 2>/dev/null; then
-        echo "demo: scripts/demo.sh exited before /healthz answered; its log:"
-        tail -n 40 /root/demo.log
+        echo "demo: scripts/demo.sh exited before /healthz answered (its output is above)"
         exit 1
       fi
       sleep 1
