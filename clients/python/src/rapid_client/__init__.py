@@ -1,7 +1,8 @@
 """Python client of the RAPID planning daemon (``rapid serve``), API v1 (docs/api.md).
 
 Standard library only for HTTP; the WebSocket stream needs the ``websocket`` module
-(websocket-client, Debian package ``python3-websocket``).
+(websocket-client, Debian package ``python3-websocket``): the ``ws`` extra,
+``pip install './clients/python[ws]'``. Installing: clients/python/README.md.
 
     from rapid_client import RapidClient, RapidError
 
@@ -25,20 +26,23 @@ import socket
 import threading
 import urllib.parse
 from collections import deque
-from typing import Any, Deque, Dict, Iterator, List, Mapping, Optional, Sequence, Union
+from typing import Any, Deque, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 __all__ = [
     "RapidClient",
     "RapidError",
     "RaceStream",
+    "Track",
     "step_dynamics",
     "clamp_control",
 ]
 
-__version__ = "1.0"
+__version__ = "1.0"  # the package's version too (pyproject.toml reads it)
 
 JsonDict = Dict[str, Any]
+"""A decoded JSON object of the daemon's answers (docs/api.md describes each)."""
 States = Mapping[str, Sequence[float]]
+"""A snapshot: agent id -> state vector (Dubins ``[px, py, v, theta]``)."""
 
 
 class RapidError(Exception):
@@ -156,7 +160,7 @@ class RapidClient:
     def request_raw(self, method: str, path: str, body: Union[bytes, str, None] = None,
                     content_type: Optional[str] = None,
                     query: Optional[Mapping[str, Any]] = None,
-                    headers: Optional[Mapping[str, str]] = None) -> "tuple[int, Dict[str, str], bytes]":
+                    headers: Optional[Mapping[str, str]] = None) -> Tuple[int, Dict[str, str], bytes]:
         """One request on the keep-alive connection: ``(status, headers, body bytes)``, errors
         included (no exception for a 4xx/5xx). Reconnects once if the daemon had closed an idle
         connection before answering."""
@@ -412,8 +416,9 @@ def _import_websocket() -> Any:
     except ImportError as exc:  # pragma: no cover - depends on the machine
         raise ImportError(
             "RapidClient.stream() needs the 'websocket' module (websocket-client): "
-            "apt-get install python3-websocket (then use /usr/bin/python3), "
-            "or pip install websocket-client") from exc
+            "install the client with its ws extra (pip install './clients/python[ws]'), "
+            "or pip install websocket-client, or on Debian apt-get install python3-websocket "
+            "(a venv made with --system-site-packages sees it)") from exc
     if not hasattr(websocket, "create_connection"):
         raise ImportError("the 'websocket' module found is not websocket-client "
                           "(no create_connection); install python3-websocket / websocket-client")
@@ -603,7 +608,7 @@ class Track:
         # Segments i -> i + 1; a closed track also joins its last sample to its first.
         self._segments = n if self.closed and self.s[-1] < self.length - 1e-9 else n - 1
 
-    def _seg(self, i: int) -> "tuple[float, float, float, float, float, float, float, float]":
+    def _seg(self, i: int) -> Tuple[float, float, float, float, float, float, int, int]:
         n = len(self.s)
         j = (i + 1) % n
         s0, s1 = self.s[i], self.s[j]
@@ -621,7 +626,7 @@ class Track:
         i = bisect.bisect_right(self.s, s) - 1
         return min(max(i, 0), self._segments - 1)
 
-    def point(self, s: float) -> "tuple[float, float, float]":
+    def point(self, s: float) -> Tuple[float, float, float]:
         """``(x, y, heading)`` on the centerline at arc length ``s`` (wrapped on closed tracks;
         open tracks extend straight beyond their ends)."""
         i = self._index_near(s)
@@ -630,16 +635,17 @@ class Track:
         t = (ss - s0) / (s1 - s0)
         return x0 + t * (x1 - x0), y0 + t * (y1 - y0), math.atan2(y1 - y0, x1 - x0)
 
-    def pose(self, s: float, e: float) -> "tuple[float, float, float]":
+    def pose(self, s: float, e: float) -> Tuple[float, float, float]:
         """``(x, y, heading)`` at arc length ``s`` and lateral offset ``e`` (positive left)."""
         x, y, th = self.point(s)
         return x - e * math.sin(th), y + e * math.cos(th), th
 
     def project(self, x: float, y: float, hint: Optional[float] = None,
-                window: float = 4.0) -> "tuple[float, float, float, float]":
+                window: float = 4.0) -> Tuple[float, float, float, float]:
         """``(s, e, w_left, w_right)`` of the closest centerline point (within ``window`` m of
         arc length around ``hint`` when given; ``s`` unwrapped near the hint on closed tracks).
         ``e`` > 0: left of the driving direction."""
+        candidates: Sequence[int]
         if hint is None:
             candidates = range(self._segments)
         else:
@@ -650,7 +656,7 @@ class Track:
                 candidates = [(c + d) % self._segments for d in range(-k, k + 1)]
             else:
                 candidates = range(max(c - k, 0), min(c + k, self._segments - 1) + 1)
-        best = None
+        best: Optional[Tuple[float, float, float, float, float]] = None  # d2, s, e, w_left, w_right
         for i in candidates:
             s0, s1, x0, y0, x1, y1, a, b = self._seg(i)
             dx, dy = x1 - x0, y1 - y0
@@ -681,7 +687,7 @@ class Track:
         behind ``front_s`` (default 0.5 m behind the start line), at +lateral (k even) or
         -lateral (k odd), heading along the track, at ``speed``."""
         front = self.start_s - 0.5 if front_s is None else front_s
-        out = []
+        out: List[List[float]] = []
         for k in range(n):
             x, y, th = self.pose(front - k * gap, lateral if k % 2 == 0 else -lateral)
             out.append([x, y, speed, th])
