@@ -67,10 +67,12 @@ target_include_directories(test_server_json PRIVATE ${PROJECT_SOURCE_DIR}/server
 add_test(NAME test_server_json COMMAND test_server_json)
 
 # Integration tests: the real daemon on loopback, driven with curl and the Python client
-# (tests/integration/run.sh; Debian's python3 for python3-websocket).
+# (tests/integration/run.sh installs clients/python into a venv of Debian's python3, made with
+# --system-site-packages for python3-websocket, in the build directory).
 add_test(NAME integration COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/integration/run.sh)
-set_tests_properties(integration PROPERTIES ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>"
-                                            TIMEOUT 900)
+set_tests_properties(integration PROPERTIES
+                     ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>;RAPID_PY_VENV=${CMAKE_BINARY_DIR}/py-venv"
+                     TIMEOUT 900)
 
 # Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
 # installs chromium and Node.js with apt and playwright-core with npm ci when missing).

@@ -14,7 +14,6 @@ import shutil
 import signal
 import socket
 import subprocess
-import sys
 import tempfile
 import time
 import unittest
@@ -24,9 +23,15 @@ from typing import Any, Dict, List, Optional, Sequence
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.abspath(os.path.join(HERE, "..", ".."))
-sys.path.insert(0, os.path.join(REPO, "clients", "python"))
 
-from rapid_client import RapidClient, RapidError, Track  # noqa: E402,F401
+# The installed client package: run.sh installs clients/python into its venv and runs the tests
+# with that venv's python.
+try:
+    from rapid_client import RapidClient, RapidError, Track  # noqa: F401
+except ImportError as exc:
+    raise ImportError("the integration tests need the installed Python client: run "
+                      "tests/integration/run.sh (it installs clients/python into a venv), or "
+                      "pip install ./clients/python into the python running them") from exc
 
 CANDIDATES = [
     "build/release/apps/rapid/rapid",

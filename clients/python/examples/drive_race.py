@@ -8,18 +8,17 @@ time advances dt. An agent finishes in the step whose two snapshots straddle the
 (progress s from the daemon's answers, unwrapped); its finish time is linear in s between them,
 as `rapid sim` counts it. A finished agent leaves the other agents' requests.
 
-    python3 clients/python/examples/drive_race.py --url http://127.0.0.1:8080 --track hairpin
+    .venv/bin/python clients/python/examples/drive_race.py --url http://127.0.0.1:8080 --track hairpin
+
+with the installed client (clients/python/README.md: pip install ./clients/python).
 """
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from typing import Dict, List, Optional
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-from rapid_client import RapidClient, RapidError, Track, clamp_control, step_dynamics  # noqa: E402
+from rapid_client import RapidClient, RapidError, Track, clamp_control, step_dynamics
 
 
 def main(argv: Optional[List[str]] = None) -> int:
