@@ -76,8 +76,11 @@ flock 9
 install_client
 flock -u 9
 
+# The WebSocket tests are part of the suite: without the module they would be skipped, and a
+# run that skips them for a missing package is not a pass.
 if ! "$python" -c "import websocket" 2>/dev/null; then
-  echo "warning: $python has no websocket module (apt-get install python3-websocket, or the client's ws extra): WebSocket tests will be skipped" >&2
+  echo "error: $python has no websocket module (apt-get install python3-websocket, or the client's ws extra); the WebSocket tests need it" >&2
+  exit 2
 fi
 cd "$repo"
 # No daemon binary would skip every test: that is a failure here, not a pass.
