@@ -57,6 +57,12 @@ Expected<bool> read_config_json(std::string_view text, ServerConfig* config) {
     set_int("request_timeout_ms", &x.request_timeout_ms, 1);
     set_int("deadline_margin_ms", &x.deadline_margin_ms, 0);
     set_int("idle_timeout_ms", &x.idle_timeout_ms, 1);
+    set_int("linger_ms", &x.linger_ms, 0);
+    if (auto v = r.integer("linger_bytes")) {
+      if (*v < 0)
+        r.fail(api_error(422, "out_of_range", "must be at least 0", r.field("linger_bytes")));
+      x.linger_bytes = static_cast<std::size_t>(*v);
+    }
     set_int("max_log_records", &x.max_log_records, 1);
     set_int("max_sim_steps", &x.max_sim_steps, 1);
     r.finish();
@@ -88,6 +94,8 @@ Json limits_json(const Limits& x) {
               {"request_timeout_ms", x.request_timeout_ms},
               {"deadline_margin_ms", x.deadline_margin_ms},
               {"idle_timeout_ms", x.idle_timeout_ms},
+              {"linger_ms", x.linger_ms},
+              {"linger_bytes", x.linger_bytes},
               {"max_log_records", x.max_log_records},
               {"max_sim_steps", x.max_sim_steps}};
 }

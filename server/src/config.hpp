@@ -28,7 +28,16 @@ struct Limits {
   int max_connections = 512;
   int request_timeout_ms = 10000;  // reading one request, and waiting for its worker
   int idle_timeout_ms = 60000;     // keep-alive connections with no request
-  int max_log_records = 1000000;   // per race; more is refused (never silently dropped)
+  // A lingering close, after an error answered before its request was read to the end (413,
+  // 431, 408, 400): what the client still sends is read and dropped until it closes, for at most
+  // this long and this many bytes; then the socket is closed. 5 s: a 64 MiB body arrives in it
+  // down to about 110 Mbit/s (loopback, LAN), and it is under request_timeout_ms, so a lingering
+  // connection holds its thread no longer than a slow request already may. 128 MiB: twice the
+  // largest body promised a clean answer (64 MiB), and on fast links (loopback: GB/s) the bound
+  // that ends the reading of a client that sends without end.
+  int linger_ms = 5000;  // 0: closed at once
+  std::size_t linger_bytes = 128u << 20;
+  int max_log_records = 1000000;  // per race; more is refused (never silently dropped)
   int max_sim_steps = 20000;
   // A plan with a deadline waits for its worker at most this long past the deadline, then is
   // answered 503 overloaded (its worker's answer is dropped); also a plan whose worker's queue

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <array>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -292,6 +293,7 @@ struct HttpServer::Impl {
         full = active >= config.limits.max_connections;
         if (!full) ++active;
       }
+      if (!full) metrics->connection_opened();
       if (full) {
         const std::string body = error_body(
             with_retry_after(api_error(503, "overloaded", "too many connections"), 1000));
@@ -323,9 +325,16 @@ struct HttpServer::Impl {
         serve_http(ioc, stream);
       }
     }
+    metrics->connection_closed();
     std::lock_guard lock(mutex);
     --active;
     all_closed.notify_all();
+  }
+
+  HttpResponse body_too_large() const {
+    return error_response(api_error(
+        413, "body_too_large",
+        "bodies are limited to " + std::to_string(config.limits.max_body_bytes) + " bytes"));
   }
 
   void write_response(asio::io_context& ioc, beast::tcp_stream& stream, const HttpResponse& r,
@@ -341,6 +350,45 @@ struct HttpServer::Impl {
     stream.expires_after(std::chrono::milliseconds(config.limits.request_timeout_ms));
     run_op(ioc, [&](auto handler) { http::async_write(stream, res, handler); });
     metrics->http_request(r.status);
+  }
+
+  // After an error answered before its request was read to the end (413, 431, 408, 400), what
+  // nginx calls a lingering close: closing at once, with the client's data still arriving, would
+  // reset the connection, and a client that sends its whole body before it reads (Python's
+  // urllib, most clients) would report the reset instead of the answer. So the write side is
+  // shut (the client reads the answer, then EOF), and what the client still sends is read and
+  // dropped until it closes, for at most limits.linger_ms and limits.linger_bytes; then the
+  // socket is closed (by the caller). The connection counts against max_connections meanwhile.
+  void linger(asio::io_context& ioc, beast::tcp_stream& stream, beast::flat_buffer& buffer) {
+    if (config.limits.linger_ms == 0) return;  // no lingering: closed at once
+    beast::error_code ec;
+    stream.socket().shutdown(tcp::socket::shutdown_send, ec);
+    if (ec) return;
+    const std::uint64_t closer = add_closer([&ioc, &stream] {
+      asio::post(ioc, [&stream] {
+        beast::error_code ignored;
+        stream.socket().close(ignored);
+      });
+    });
+    std::size_t dropped = buffer.size();
+    buffer.consume(buffer.size());
+    std::array<char, 64 * 1024> scratch;
+    stream.expires_after(std::chrono::milliseconds(config.limits.linger_ms));
+    while (!stopping && dropped < config.limits.linger_bytes) {
+      std::size_t n = 0;
+      ec = run_op(ioc, [&](auto handler) {
+        stream.async_read_some(asio::buffer(scratch),
+                               [&n, handler](beast::error_code e, std::size_t k) mutable {
+                                 n = k;
+                                 handler(e, k);
+                               });
+      });
+      dropped += n;
+      if (ec) break;  // EOF (the client closed), the time bound, or stop()
+    }
+    remove_closer(closer);
+    spdlog::debug("lingering close: {} bytes dropped ({})", dropped,
+                  ec ? ec.message() : std::string("byte bound"));
   }
 
   void serve_http(asio::io_context& ioc, beast::tcp_stream& stream) {
@@ -365,22 +413,20 @@ struct HttpServer::Impl {
       if (ec) {
         if (ec == http::error::body_limit) {
           // The Content-Length alone is over the limit.
-          write_response(ioc, stream,
-                         error_response(api_error(413, "body_too_large",
-                                                  "bodies are limited to " +
-                                                      std::to_string(config.limits.max_body_bytes) +
-                                                      " bytes")),
-                         false, request_id);
+          write_response(ioc, stream, body_too_large(), false, request_id);
+          linger(ioc, stream, buffer);
         } else if (ec == http::error::header_limit) {
           write_response(ioc, stream,
                          error_response(api_error(431, "header_too_large", "headers over 16 KiB")),
                          false, request_id);
+          linger(ioc, stream, buffer);
         } else if (ec != http::error::end_of_stream && ec != beast::error::timeout &&
                    ec != asio::error::eof && ec != asio::error::operation_aborted &&
                    ec != asio::error::connection_reset) {
           write_response(ioc, stream,
                          error_response(api_error(400, "malformed_request", ec.message())), false,
                          request_id);
+          linger(ioc, stream, buffer);
         }
         return;
       }
@@ -394,12 +440,8 @@ struct HttpServer::Impl {
       }
       set_log_request_id(request.request_id);
       if (auto len = parser.content_length(); len && *len > config.limits.max_body_bytes) {
-        write_response(
-            ioc, stream,
-            error_response(api_error(413, "body_too_large",
-                                     "bodies are limited to " +
-                                         std::to_string(config.limits.max_body_bytes) + " bytes")),
-            false, request.request_id);
+        write_response(ioc, stream, body_too_large(), false, request.request_id);
+        linger(ioc, stream, buffer);
         return;
       }
       if (beast::iequals(header[http::field::expect], "100-continue")) {
@@ -429,14 +471,14 @@ struct HttpServer::Impl {
       if (timed_out) ec = beast::error::timeout;
       if (ec) {
         if (ec == http::error::body_limit) {
-          write_response(ioc, stream,
-                         error_response(api_error(413, "body_too_large", "the body is too large")),
-                         false, request.request_id);
+          write_response(ioc, stream, body_too_large(), false, request.request_id);
+          linger(ioc, stream, buffer);
         } else if (ec == beast::error::timeout) {
           write_response(ioc, stream,
                          error_response(api_error(408, "request_timeout",
                                                   "the request did not arrive in time")),
                          false, request.request_id);
+          linger(ioc, stream, buffer);
         }
         return;
       }

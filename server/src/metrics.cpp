@@ -108,6 +108,11 @@ std::string Metrics::render(int worker_restarts, std::uint64_t plans_skipped) co
       "# TYPE rapid_ws_connections gauge\nrapid_ws_connections " +
       std::to_string(ws_.load()) + "\n";
   out +=
+      "# HELP rapid_connections Open connections (HTTP and WebSocket), counted against "
+      "limits.max_connections.\n"
+      "# TYPE rapid_connections gauge\nrapid_connections " +
+      std::to_string(connections_.load()) + "\n";
+  out +=
       "# HELP rapid_worker_restarts_total Solver worker processes respawned.\n"
       "# TYPE rapid_worker_restarts_total counter\nrapid_worker_restarts_total " +
       std::to_string(worker_restarts) + "\n";

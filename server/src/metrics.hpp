@@ -35,6 +35,9 @@ class Metrics {
   void set_simulations_running(int n) { sims_ = n; }
   void ws_opened() { ++ws_; }
   void ws_closed() { --ws_; }
+  // Open connections (HTTP and WebSocket: those counted against limits.max_connections).
+  void connection_opened() { ++connections_; }
+  void connection_closed() { --connections_; }
   std::string render(int worker_restarts, std::uint64_t plans_skipped) const;
 
  private:
@@ -46,7 +49,7 @@ class Metrics {
   std::map<std::string, std::uint64_t> status_, reason_;
   std::map<int, std::uint64_t> http_;
   std::map<std::pair<int, std::string>, std::uint64_t> plan_errors_;
-  std::atomic<int> races_{0}, sims_{0}, ws_{0};
+  std::atomic<int> races_{0}, sims_{0}, ws_{0}, connections_{0};
 };
 
 }  // namespace rapid::server

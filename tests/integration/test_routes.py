@@ -69,7 +69,8 @@ class RoutesTest(DaemonTestCase):
         expected = {"max_agents": 10, "max_horizon": 50, "min_dt": 0.01, "max_dt": 1.0,
                     "max_races": 1000, "max_body_bytes": 1 << 20, "max_track_points": 20000,
                     "state_margin_m": 5, "max_speed": 20, "queue_per_race": 8,
-                    "queue_per_worker": 64, "max_connections": 512, "request_timeout_ms": 10000}
+                    "queue_per_worker": 64, "max_connections": 512, "request_timeout_ms": 10000,
+                    "linger_ms": 5000, "linger_bytes": 128 << 20}
         for key, value in expected.items():
             self.assertEqual(limits.get(key), value, f"limits.{key}")
         text = json.dumps(info)
@@ -261,7 +262,7 @@ class RoutesTest(DaemonTestCase):
         text = self.client.metrics()
         for name in ("rapid_plan_latency_seconds", "rapid_solve_seconds", "rapid_plan_status_total",
                      "rapid_http_requests_total", "rapid_races", "rapid_simulations_running",
-                     "rapid_worker_restarts_total", "rapid_ws_connections"):
+                     "rapid_worker_restarts_total", "rapid_ws_connections", "rapid_connections"):
             self.assertIn(name, text, f"metric {name}")
         self.assertRegex(text, r'rapid_plan_latency_seconds_bucket\{[^}]*le="')
         self.assertRegex(text, r'rapid_plan_status_total\{status="[a-z_]+"\} \d')

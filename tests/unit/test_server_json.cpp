@@ -203,6 +203,16 @@ TEST_CASE("config files: fields, limits, unknown keys, no token in files") {
   CHECK(read_config_json(R"({"token": "x"})", &c).error().field == "token");
   CHECK(read_config_json(R"({"limits": {"min_dt": 2, "max_dt": 1}})", &c).error().code ==
         "out_of_range");
+  // The lingering close's bounds: read, reported, negative refused by name.
+  c = ServerConfig{};
+  REQUIRE(read_config_json(R"({"limits": {"linger_ms": 0, "linger_bytes": 4096}})", &c).ok());
+  CHECK(c.limits.linger_ms == 0);
+  CHECK(c.limits.linger_bytes == 4096);
+  CHECK(limits_json(c.limits)["linger_bytes"] == 4096);
+  CHECK(read_config_json(R"({"limits": {"linger_ms": -1}})", &c).error().field ==
+        "limits.linger_ms");
+  CHECK(read_config_json(R"({"limits": {"linger_bytes": -1}})", &c).error().field ==
+        "limits.linger_bytes");
 }
 
 TEST_CASE("identifiers") {
