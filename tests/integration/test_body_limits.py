@@ -220,5 +220,22 @@ class LingerByteBoundTest(LingerAssertions):
         self.assertConnectionsBack()
 
 
+class LingerAtStopTest(unittest.TestCase):
+    def test_sigterm_ends_a_linger(self):
+        # A lingering connection whose time bound is far away does not hold up the daemon's stop.
+        with Daemon(config={"limits": {"linger_ms": int(600000 * TIMEOUT_SCALE)}}) as daemon:
+            with socket.create_connection(("127.0.0.1", daemon.port), timeout=PATIENCE_S) as s:
+                s.sendall(b"POST /api/v1/races HTTP/1.1\r\nHost: x\r\n"
+                          b"Content-Length: 67108864\r\n\r\n")
+                got = b""
+                while b"\r\n\r\n" not in got:
+                    chunk = s.recv(65536)
+                    self.assertTrue(chunk, got)
+                    got += chunk
+                self.assertTrue(got.startswith(b"HTTP/1.1 413"), got[:300])
+                self.assertEqual(metric(daemon, "rapid_connections"), 2, "the lingering one and this")
+                self.assertEqual(daemon.terminate(timeout=PATIENCE_S), 0, daemon.describe())
+
+
 if __name__ == "__main__":
     unittest.main()
