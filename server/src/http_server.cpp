@@ -388,7 +388,7 @@ struct HttpServer::Impl {
     }
     remove_closer(closer);
     spdlog::debug("lingering close: {} bytes dropped ({})", dropped,
-                  ec ? ec.message() : std::string("byte bound"));
+                  ec ? ec.message() : std::string(stopping ? "stopping" : "byte bound"));
   }
 
   void serve_http(asio::io_context& ioc, beast::tcp_stream& stream) {
