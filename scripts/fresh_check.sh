@@ -19,6 +19,11 @@
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
+# All in one function, called on the last line: bash reads a script as it runs, and a script
+# edited (or checked out anew) while a long run is under way would otherwise run the new text
+# from the old offset.
+main() {
+
 if [ "${1:-}" = "--inside" ]; then
   what=$2
   seconds() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", (b - a) / 1e9 }'; }
@@ -121,3 +126,7 @@ for w in demo test; do
 done
 echo "$json}"
 for w in demo test; do [ "${result[$w]:-passed}" = passed ] || exit 1; done
+}
+
+main "$@"
+exit
