@@ -9,6 +9,7 @@ add_library(rapid_solver
   src/options.cpp
   src/ocp_problem.cpp
   src/ocp_tnlp.cpp
+  src/kkt_error.cpp
   src/ipopt_runner.cpp
   src/fallback.cpp
   src/rapid_planner.cpp

@@ -24,6 +24,9 @@ rapid_add_test(test_simulator)
 rapid_add_test(test_cli)
 rapid_add_test(test_seibr)
 rapid_add_test(test_tournament)
+rapid_add_test(test_judge)
+target_link_libraries(test_judge PRIVATE rapid::corpus)
+target_compile_definitions(test_judge PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
 target_link_libraries(test_derivatives PRIVATE PkgConfig::IPOPT)
 target_link_libraries(test_certificate PRIVATE PkgConfig::IPOPT)
 add_dependencies(test_cli rapid)
@@ -114,3 +117,8 @@ if(RAPID_ADAPTER_ROS)
   add_test(NAME test_adapter_ros COMMAND test_adapter_ros)
   set_tests_properties(test_adapter_ros PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 endif()
+
+# The judge of issue 14 (docs/solver_judge.md): records the corpus and runs the reference.
+add_executable(rapid_judge judge/judge.cpp)
+target_link_libraries(rapid_judge PRIVATE rapid::corpus rapid::solver CLI11::CLI11
+                                          nlohmann_json::nlohmann_json)

@@ -231,7 +231,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
     // What the planners check of the whole race (beyond each field on its own).
     std::vector<solver::AgentSpec> specs;
     for (const auto& a : race.agents) specs.push_back(a.spec);
-    errors = solver::RaceSetup{race.track, specs, race.options}.validate();
+    errors = solver::RaceSetup{race.track, specs, race.options, nullptr}.validate();
   }
   if (!errors.empty()) return report_errors(command, errors);
   *out = std::move(race);

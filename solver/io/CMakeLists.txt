@@ -11,3 +11,11 @@ target_include_directories(rapid_io PUBLIC include)
 # Public: options_json.hpp gives nlohmann::json (the daemon writes the same planner options).
 target_link_libraries(rapid_io PUBLIC rapid::solver nlohmann_json::nlohmann_json)
 target_compile_options(rapid_io PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# rapid_corpus: the judge's recorded problems (docs/solver_judge.md). It reads and writes the
+# solver's internal OcpProblem, so it exposes solver/src: for tests/judge and the tests only.
+add_library(rapid_corpus corpus/ocp_corpus.cpp corpus/judge_reference.cpp)
+add_library(rapid::corpus ALIAS rapid_corpus)
+target_include_directories(rapid_corpus PUBLIC corpus ${PROJECT_SOURCE_DIR}/solver/src)
+target_link_libraries(rapid_corpus PUBLIC rapid::io PkgConfig::IPOPT)
+target_compile_options(rapid_corpus PRIVATE -Wall -Wextra -Wno-unused-parameter)

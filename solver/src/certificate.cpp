@@ -115,6 +115,7 @@ Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double
       tnlp->set_start(start);
       SolveSettings s;
       s.warm = warm && start.has_duals;
+      s.purpose = warm ? SolvePurpose::best_response_warm : SolvePurpose::best_response_cold;
       s.max_iterations = settings.max_iterations;
       s.tolerance = settings.tolerance;
       const SolveReport r = runner.solve(tnlp, s);

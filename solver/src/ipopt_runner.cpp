@@ -60,7 +60,7 @@ void apply_options(Ipopt::IpoptApplication& app, const SolveSettings& s) {
   o.SetIntegerValue("max_iter", s.max_iterations);
   o.SetNumericValue("tol", s.tolerance);
   o.SetNumericValue("acceptable_tol", 1e-4);
-  o.SetIntegerValue("acceptable_iter", 5);
+  o.SetIntegerValue("acceptable_iter", s.acceptable_stop ? 5 : 0);  // 0: never "acceptable"
   // An "acceptable" stop must still be feasible: the default 1e-2 let plans exceed the
   // quadrotor's speed bound by millimetres per second (the simulator had to clamp them).
   o.SetNumericValue("acceptable_constr_viol_tol", 1e-6);
@@ -107,6 +107,20 @@ SolveOutcome classify(Ipopt::ApplicationReturnStatus status, bool deadline_hit) 
 }
 
 }  // namespace
+
+const char* to_string(SolvePurpose purpose) {
+  switch (purpose) {
+    case SolvePurpose::nominal:
+      return "nominal";
+    case SolvePurpose::soft:
+      return "soft";
+    case SolvePurpose::best_response_warm:
+      return "best_response_warm";
+    case SolvePurpose::best_response_cold:
+      return "best_response_cold";
+  }
+  return "unknown";
+}
 
 const char* ipopt_status_name(int status) {
   switch (status) {
@@ -181,6 +195,7 @@ SolveReport IpoptRunner::solve(const Ipopt::SmartPtr<OcpTnlp>& tnlp,
   r.iterations = problem.iterations();
   r.kkt_residual = problem.kkt().residual();
   r.constraint_violation = problem.kkt().constraint_violation;
+  if (observer_ != nullptr) observer_->on_solve(problem, settings, r);
   return r;
 }
 

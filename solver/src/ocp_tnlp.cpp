@@ -82,6 +82,20 @@ OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
   start_zl_.assign(num_variables(), 0.0);
   start_zu_.assign(num_variables(), 0.0);
   start_lambda_.assign(m_, 0.0);
+  final_x_ = start_x_;
+  final_zl_ = start_zl_;
+  final_zu_ = start_zu_;
+  final_lambda_ = start_lambda_;
+}
+
+void OcpTnlp::set_start_flat(const std::vector<double>& x, const std::vector<double>& z_l,
+                             const std::vector<double>& z_u, const std::vector<double>& lambda,
+                             bool has_duals) {
+  start_x_ = x;
+  start_zl_ = z_l;
+  start_zu_ = z_u;
+  start_lambda_ = lambda;
+  start_has_duals_ = has_duals;
 }
 
 Eigen::Vector2d OcpTnlp::pos(const double* x, int k, int t) const {
@@ -690,6 +704,10 @@ void OcpTnlp::finalize_solution(Ipopt::SolverReturn status, Index n, const Numbe
   solver_return_ = status;
   objective_ = obj_value;
   solution_ = unpack(x, z_L, z_U, lambda);
+  if (x != nullptr) std::copy(x, x + n, final_x_.begin());
+  if (z_L != nullptr) std::copy(z_L, z_L + n, final_zl_.begin());
+  if (z_U != nullptr) std::copy(z_U, z_U + n, final_zu_.begin());
+  if (lambda != nullptr) std::copy(lambda, lambda + m, final_lambda_.begin());
   max_slack_ = 0;
   for (size_t k = 0; k < soft_rows_.size(); ++k) max_slack_ = std::max(max_slack_, x[n_ + k]);
   if (ip_data != nullptr) iterations_ = ip_data->iter_count();

@@ -35,8 +35,30 @@ class OcpTnlp final : public Ipopt::TNLP {
     deadline_ = deadline;
   }
 
+  // The problem as solved (a copy) and the starting point handed to Ipopt, flat in the layout of
+  // ocp_problem.hpp (slacks last); the duals count only when start_has_duals().
+  const OcpProblem& problem() const { return problem_; }
+  const std::vector<double>& start_x() const { return start_x_; }
+  const std::vector<double>& start_z_l() const { return start_zl_; }
+  const std::vector<double>& start_z_u() const { return start_zu_; }
+  const std::vector<double>& start_lambda() const { return start_lambda_; }
+  bool start_has_duals() const { return start_has_duals_; }
+  // A flat starting point as start_x() etc. give it (a recorded start: tests/judge). Sizes must
+  // be num_variables() and num_constraints().
+  void set_start_flat(const std::vector<double>& x, const std::vector<double>& z_l,
+                      const std::vector<double>& z_u, const std::vector<double>& lambda,
+                      bool has_duals);
+  // Rows of the collision and half-plane constraints (first row, count).
+  int collision_row() const { return coll_row_; }
+  int half_plane_row() const { return half_row_; }
+
   // After a solve.
   bool finalized() const { return finalized_; }
+  // Ipopt's final primal-dual point, flat (as start_x() etc.).
+  const std::vector<double>& final_x() const { return final_x_; }
+  const std::vector<double>& final_z_l() const { return final_zl_; }
+  const std::vector<double>& final_z_u() const { return final_zu_; }
+  const std::vector<double>& final_lambda() const { return final_lambda_; }
   const OcpSolution& solution() const { return solution_; }
   double objective() const { return objective_; }
   const OcpKkt& kkt() const { return kkt_; }
@@ -113,6 +135,7 @@ class OcpTnlp final : public Ipopt::TNLP {
 
   std::vector<double> start_x_, start_zl_, start_zu_, start_lambda_;
   bool start_has_duals_ = false;
+  std::vector<double> final_x_, final_zl_, final_zu_, final_lambda_;
   std::optional<std::chrono::steady_clock::time_point> deadline_;
 
   bool finalized_ = false, deadline_hit_ = false;

@@ -89,6 +89,7 @@ namespace detail {
 
 PlannerBase::PlannerBase(PlannerKind kind, const RaceSetup& setup, int ego)
     : kind_(kind), setup_(setup), ego_(ego) {
+  runner_.set_observer(setup_.solve_observer.get());
   for (const auto& a : setup_.agents) models_.push_back(make_dynamics(a.model));
   s_.assign(setup_.agents.size(), std::nullopt);
   last_s_ = s_;
@@ -276,8 +277,12 @@ PlannerBase::Solved PlannerBase::solve_problem(OcpProblem& problem, const OcpSol
     }
   };
   Solved first;
-  if (relaxed_start) soften();
-  attempt(settings, first);
+  SolveSettings first_settings = settings;
+  if (relaxed_start) {
+    soften();
+    first_settings.purpose = SolvePurpose::soft;
+  }
+  attempt(first_settings, first);
   first.first_report = first.report;
   first.iterations = first.report.iterations;
   // Out of iterations counts too (a pack's infeasibility often shows as a slow restoration);
@@ -290,6 +295,7 @@ PlannerBase::Solved PlannerBase::solve_problem(OcpProblem& problem, const OcpSol
   soften();
   SolveSettings ss = settings;
   ss.warm = false;
+  ss.purpose = SolvePurpose::soft;
   Solved second;
   attempt(ss, second);
   second.retried = true;

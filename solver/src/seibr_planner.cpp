@@ -102,6 +102,7 @@ class SeibrPlanner final : public PlannerBase {
         if (is_ego && o.seibr_alpha_s > 0) add_sensitivity(br, members, m);
         SolveSettings ss = base;
         ss.warm = me.solution.has_duals;
+        ss.round = round;
         // The ego's collision rows are never relaxed (the baseline's rule: the safe plan
         // instead), except when the snapshot already violates one: no plan can then meet it.
         Solved solved =

@@ -157,7 +157,7 @@ Result<SimSession> SimSession::create(std::shared_ptr<const Track> track,
     out.initial_ = grid_states(*track, specs, sim.grid, sim.seed);
   }
 
-  RaceSetup setup{track, specs, options};
+  RaceSetup setup{track, specs, options, nullptr};
   for (std::size_t i = 0; i < agents.size(); ++i) {
     auto planner = factory(agents[i].planner, setup, static_cast<int>(i));
     if (!planner) return planner.error();

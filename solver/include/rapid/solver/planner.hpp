@@ -19,10 +19,17 @@ enum class PlannerKind { rapid, reactive, seibr };
 const char* to_string(PlannerKind kind);
 bool parse_planner_kind(const std::string& text, PlannerKind* out);
 
+namespace detail {
+class SolveObserver;  // src/ipopt_runner.hpp
+}
+
 struct RaceSetup {
   std::shared_ptr<const Track> track;
   std::vector<AgentSpec> agents;  // race order; every request lists states in this order
   PlannerOptions options;
+  // Recording only (the judge's corpus, tests/judge): sees every solve of the planners made from
+  // this setup. Null in production; it never changes a plan.
+  std::shared_ptr<detail::SolveObserver> solve_observer;
   std::vector<Error> validate() const;
 };
 

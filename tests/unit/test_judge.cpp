@@ -1,0 +1,192 @@
+// The judge of issue 14 (docs/solver_judge.md): the checker's measure on small NLPs with known
+// answers, and a subset of the committed corpus: every recorded problem rebuilds exactly (its
+// line reads back to the same line, f and g at the recorded start are the recorded ones) and
+// Ipopt's reference solves it to the judge's tolerance.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "judge_reference.hpp"
+#include "kkt_error.hpp"
+#include "ocp_corpus.hpp"
+#include "ocp_tnlp.hpp"
+
+using namespace rapid::solver::detail;
+namespace io = rapid::io;
+
+namespace {
+
+constexpr double kInf = 1e20;
+
+// min x0^2 + x1  s.t.  x0 + x1 = 2 (row 0),  x0 >= 1 (bound),  x1 <= 5 (bound).
+// KKT point: x = (1, 1), lambda = -1 (grad: 2 x0 + lambda - z_L = 0 -> z_L = 1; 1 + lambda = 0).
+NlpValues small_nlp(const std::vector<double>& x) {
+  NlpValues v;
+  v.grad_f = {2 * x[0], 1.0};
+  v.g = {x[0] + x[1]};
+  v.jac_rows = {0, 0};
+  v.jac_cols = {0, 1};
+  v.jac_values = {1.0, 1.0};
+  v.x_l = {1.0, -kInf};
+  v.x_u = {kInf, 5.0};
+  v.g_l = {2.0};
+  v.g_u = {2.0};
+  return v;
+}
+
+// min -x  s.t.  x^2 <= 4 (row 0: g_u = 4, g_l = -inf). KKT point x = 2, lambda = 1/4.
+NlpValues inequality_nlp(double x) {
+  NlpValues v;
+  v.grad_f = {-1.0};
+  v.g = {x * x};
+  v.jac_rows = {0};
+  v.jac_cols = {0};
+  v.jac_values = {2 * x};
+  v.x_l = {-kInf};
+  v.x_u = {kInf};
+  v.g_l = {-kInf};
+  v.g_u = {4.0};
+  return v;
+}
+
+const std::string kCorpus = RAPID_CORPUS_DIR;
+
+}  // namespace
+
+TEST_CASE("judge: E is zero at a KKT point and measures each perturbation") {
+  const NlpPoint kkt{{1.0, 1.0}, {1.0, 0.0}, {0.0, 0.0}, {-1.0}};
+  KktError e = kkt_error(small_nlp(kkt.x), kkt);
+  CHECK(e.value == 0.0);
+  CHECK(e.s_d == 1.0);
+
+  SUBCASE("a wrong bound multiplier is stationarity") {
+    NlpPoint p = kkt;
+    p.z_l[0] = 1.5;
+    e = kkt_error(small_nlp(p.x), p);
+    CHECK(e.stationarity == doctest::Approx(0.5));
+    CHECK(e.stationarity_at == 0);
+    CHECK(e.constraint_violation == 0.0);
+    CHECK(e.complementarity == 0.0);  // the bound is active: min(0, 1.5)
+    CHECK(e.value == doctest::Approx(0.5));
+  }
+  SUBCASE("large multipliers scale stationarity by s_d") {
+    // ||lambda||_1 + ||z||_1 = 1 + 2000 over m + n = 3 variables and rows: s_d = 667 / 100.
+    NlpPoint p = kkt;
+    p.z_u[1] = 1000.0;
+    p.z_l[1] = 1000.0;
+    e = kkt_error(small_nlp(p.x), p);
+    CHECK(e.s_d == doctest::Approx(2002.0 / 3.0 / 100.0));
+    CHECK(e.stationarity_unscaled == 0.0);  // z_u and z_l cancel
+    // z_L of an infinite bound counts as itself; z_U = 1000 against slack 4.
+    CHECK(e.complementarity == doctest::Approx(1000.0));
+  }
+  SUBCASE("off the bound with its multiplier: complementarity min(slack, multiplier)") {
+    NlpPoint p = kkt;
+    p.x = {1.1, 0.9};  // still on the equality row
+    p.z_l[0] = 1.2;    // 2 x0 - 1 - z = 0
+    e = kkt_error(small_nlp(p.x), p);
+    CHECK(e.stationarity == doctest::Approx(0.0));
+    CHECK(e.constraint_violation == doctest::Approx(0.0));
+    CHECK(e.complementarity == doctest::Approx(0.1));  // min(0.1, 1.2)
+    CHECK(e.complementarity_product == doctest::Approx(0.12));
+    CHECK(e.complementarity_at == 0);
+  }
+  SUBCASE("an equality row and a bound violated") {
+    NlpPoint p = kkt;
+    p.x = {0.9, 1.0};
+    p.z_l[0] = 0.8;
+    e = kkt_error(small_nlp(p.x), p);
+    CHECK(e.constraint_violation == doctest::Approx(0.1));
+    CHECK(e.stationarity == doctest::Approx(0.0));
+    CHECK(e.complementarity == doctest::Approx(0.1));  // |min(-0.1, 0.8)|
+  }
+  SUBCASE("a negative bound multiplier is complementarity") {
+    NlpPoint p = kkt;
+    p.z_u[1] = -0.25;
+    p.lambda[0] = -0.75;  // 1 + lambda + z_u = 0 and 2 x0 + lambda - z_l = 0: stationary
+    p.z_l[0] = 1.25;
+    e = kkt_error(small_nlp(p.x), p);
+    CHECK(e.stationarity == doctest::Approx(0.0));
+    CHECK(e.complementarity == doctest::Approx(0.25));  // |min(4, -0.25)|
+  }
+  SUBCASE("fixed variables are parameters") {
+    NlpValues v = small_nlp(kkt.x);
+    v.x_l[1] = v.x_u[1] = 1.0;
+    NlpPoint p = kkt;
+    p.lambda[0] = -3.0;  // row 0's stationarity in x1 is not checked; x0's is 2 - 3 - z
+    p.z_l[0] = 0.0;
+    e = kkt_error(v, p);
+    CHECK(e.stationarity == doctest::Approx(1.0));
+    CHECK(e.stationarity_at == 0);
+  }
+}
+
+TEST_CASE("judge: the sign of an inequality row's multiplier") {
+  NlpPoint p{{2.0}, {0.0}, {0.0}, {0.25}};
+  KktError e = kkt_error(inequality_nlp(2.0), p);
+  CHECK(e.value == doctest::Approx(0.0));
+  // The wrong sign: a lower-bound multiplier of a row without a lower bound.
+  p.lambda[0] = -0.25;
+  e = kkt_error(inequality_nlp(2.0), p);
+  CHECK(e.complementarity == doctest::Approx(0.25));
+  CHECK(e.stationarity == doctest::Approx(2.0));  // -1 - 4 * 0.25
+  // Inside the row at x = 1: slack 3, multiplier 0.5 -> 0.5.
+  p = {{1.0}, {0.0}, {0.0}, {0.5}};
+  e = kkt_error(inequality_nlp(1.0), p);
+  CHECK(e.stationarity == doctest::Approx(0.0));
+  CHECK(e.complementarity == doctest::Approx(0.5));
+}
+
+TEST_CASE("judge: recorded problems rebuild exactly and the reference solves them") {
+  // Every 40th problem of each file: a few dozen, every scenario.
+  auto corpus = io::load_corpus(kCorpus, 40);
+  REQUIRE_MESSAGE(corpus.ok(), (corpus.ok() ? "" : corpus.error().message));
+  REQUIRE(corpus->entries.size() >= 30);
+  IpoptRunner runner;
+  int converged = 0, bound_checked = 0;
+  for (const auto& e : corpus->entries) {
+    CAPTURE(e.id);
+    // The reader's problem writes back to the same line.
+    auto again = io::parse_corpus_line(io::corpus_line(e), corpus->tracks);
+    REQUIRE(again.ok());
+    CHECK(io::corpus_line(*again) == io::corpus_line(e));
+    // The same NLP: f and sum |g| at the start are bit for bit the recorder's.
+    double f = 0, g = 0;
+    io::start_values(e, &f, &g);
+    CHECK(f == e.start_objective);
+    CHECK(g == e.start_g_l1);
+
+    // The reference at the judge's tol: where Ipopt converges, feasible and stationary; the
+    // complementarity part min(slack, multiplier) can stay near sqrt(mu) at tol 1e-8 for a
+    // weakly active bound (docs/solver_judge.md), so E <= 1e-6 is asked of the reference at
+    // tol 1e-12, which reaches it wherever it converges.
+    const io::ReferenceResult r = io::reference_solve(e, runner);
+    if (!r.converged) continue;
+    ++converged;
+    CHECK(r.kkt.constraint_violation <= kJudgeTolerance);
+    CHECK(r.kkt.stationarity <= kJudgeTolerance);
+    const io::ReferenceResult tight =
+        io::reference_solve(e, runner, io::kReferenceMaxIterations, 1e-12);
+    REQUIRE(tight.converged);
+    CHECK(tight.kkt.value <= kJudgeTolerance);
+
+    // A known perturbation of a real problem: a Dubins variable at its upper bound (a speed or
+    // an acceleration) pushed 0.01 past it. Its dynamics rows move by 0.01 or 0.01 dt, so the
+    // violation is 0.01.
+    if (e.problem.agents[0].model->kind() != rapid::solver::ModelKind::dubins) continue;
+    NlpValues v = evaluate_nlp(e.problem, tight.point.x, nullptr);
+    for (size_t i = 0; i < v.x_u.size(); ++i) {
+      if (v.x_u[i] < 1e19 && v.x_l[i] != v.x_u[i] && v.x_u[i] - tight.point.x[i] <= 1e-6) {
+        NlpPoint p = tight.point;
+        p.x[i] = v.x_u[i] + 0.01;
+        const KktError k = kkt_error(e.problem, p);
+        CHECK(k.constraint_violation == doctest::Approx(0.01).epsilon(1e-3));
+        ++bound_checked;
+        break;
+      }
+    }
+  }
+  CHECK(converged >= static_cast<int>(corpus->entries.size()) - 2);
+  CHECK(bound_checked >= 10);
+}
