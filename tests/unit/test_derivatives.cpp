@@ -4,7 +4,8 @@
 // fleets). Each component states its outputs, a dense Jacobian, the Hessian of a weighted sum of
 // its outputs and their declared sparsity; the checker compares all of them with central
 // differences and checks that every nonzero found lies inside the declared sparsity.
-// Last, Ipopt's own second-order derivative test runs on a small assembled problem.
+// Recorded problems from the judge's corpus join the list. Last, Ipopt's own second-order
+// derivative test runs on a small assembled problem.
 #include <doctest/doctest.h>
 
 #include <unistd.h>
@@ -18,6 +19,7 @@
 #include <set>
 #include <sstream>
 
+#include "ocp_corpus.hpp"
 #include "ocp_problem.hpp"
 #include "ocp_tnlp.hpp"
 #include "rapid/solver/builtin_tracks.hpp"
@@ -131,8 +133,9 @@ struct OcpHolder {
   std::vector<std::shared_ptr<const Dynamics>> models;
 };
 
-Component ocp_component(const std::string& name, std::shared_ptr<OcpHolder> h,
-                        std::mt19937_64& rng) {
+// `at`: where to check (a recorded start); default a cold guess. Either is perturbed.
+Component ocp_component(const std::string& name, std::shared_ptr<OcpHolder> h, std::mt19937_64& rng,
+                        const std::vector<double>* at = nullptr) {
   h->problem.track = h->track.get();
   h->tnlp = new OcpTnlp(h->problem);
   OcpSolution start;
@@ -142,6 +145,7 @@ Component ocp_component(const std::string& name, std::shared_ptr<OcpHolder> h,
   const int n = h->tnlp->num_variables(), m = h->tnlp->num_constraints();
   std::vector<double> x(n), zl(n), zu(n), lam(m);
   h->tnlp->pack(start, x.data(), zl.data(), zu.data(), lam.data());
+  if (at != nullptr) x = *at;
   // Perturb the guess so that no term sits at a special point (dynamics residuals nonzero).
   std::normal_distribution<double> N(0, 0.02);
   for (double& v : x) v += N(rng);
@@ -332,6 +336,33 @@ void check_component(const Component& c, std::mt19937_64& rng) {
   CHECK(H.isApprox(H.transpose()));
 }
 
+// Problems the planners really built, from the judge's corpus (tests/corpus): one of each kind
+// (SE-IBR's half-planes with the sensitivity term, a soft recovery, a certificate best response,
+// a pack, a quadrotor reactive MPC, the kidney track), checked at their recorded starts.
+void add_recorded(std::vector<Component>& list, std::mt19937_64& rng) {
+  auto corpus = rapid::io::load_corpus(RAPID_CORPUS_DIR, 5);
+  REQUIRE_MESSAGE(corpus.ok(), (corpus.ok() ? "" : corpus.error().message));
+  for (const std::string label :
+       {"seibr_round", "soft_recovery", "best_response", "pack", "quadrotor", "kidney"}) {
+    const rapid::io::CorpusEntry* pick = nullptr;
+    for (const auto& e : corpus->entries) {
+      const bool has_rows = !e.problem.collisions.empty() || !e.problem.half_planes.empty();
+      if (e.has(label) && has_rows && e.start.x.size() <= 160 &&
+          (label != "seibr_round" || !e.problem.linear_costs.empty()) &&
+          (label != "quadrotor" || e.has("reactive"))) {
+        pick = &e;
+        break;
+      }
+    }
+    REQUIRE_MESSAGE(pick != nullptr, "no recorded " << label << " problem");
+    auto h = std::make_shared<OcpHolder>();
+    h->track = pick->track_owner;
+    h->models = pick->model_owners;
+    h->problem = pick->problem;
+    list.push_back(ocp_component("recorded-" + label + "/" + pick->id, h, rng, &pick->start.x));
+  }
+}
+
 // Every component of the library, in one list.
 std::vector<Component> all_components(std::mt19937_64& rng) {
   std::vector<Component> list;
@@ -366,6 +397,7 @@ std::vector<Component> all_components(std::mt19937_64& rng) {
       ocp_component("best-response-attraction", single_with_obstacles(0.15, false), rng));
   list.push_back(
       ocp_component("seibr-linear-term-and-half-planes", single_with_obstacles(0.0, true), rng));
+  add_recorded(list, rng);
   return list;
 }
 
