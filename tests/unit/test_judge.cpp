@@ -11,6 +11,8 @@
 #include "kkt_error.hpp"
 #include "ocp_corpus.hpp"
 #include "ocp_tnlp.hpp"
+#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/solver/simulator.hpp"
 
 using namespace rapid::solver::detail;
 namespace io = rapid::io;
@@ -189,4 +191,89 @@ TEST_CASE("judge: recorded problems rebuild exactly and the reference solves the
   }
   CHECK(converged >= static_cast<int>(corpus->entries.size()) - 2);
   CHECK(bound_checked >= 10);
+}
+
+namespace {
+
+// Counts the solves it sees, by purpose.
+class CountingObserver final : public SolveObserver {
+ public:
+  void on_solve(const OcpTnlp& tnlp, const SolveSettings& settings, const SolveReport&) override {
+    ++count;
+    if (settings.purpose == SolvePurpose::best_response_warm) ++best_responses;
+    if (settings.round > 0) ++later_rounds;
+    CHECK(tnlp.start_x().size() == static_cast<size_t>(tnlp.num_variables()));
+  }
+  int count = 0, best_responses = 0, later_rounds = 0;
+};
+
+// A planner that asks for the certificate on every call.
+class Certifying final : public rapid::solver::Planner {
+ public:
+  explicit Certifying(std::unique_ptr<rapid::solver::Planner> p) : p_(std::move(p)) {}
+  rapid::solver::PlannerKind kind() const override { return p_->kind(); }
+  int ego() const override { return p_->ego(); }
+  void reset() override { p_->reset(); }
+  rapid::solver::Result<rapid::solver::PlanResult> plan(
+      const rapid::solver::PlanRequest& r) override {
+    rapid::solver::PlanRequest c = r;
+    c.certify = true;
+    return p_->plan(c);
+  }
+
+ private:
+  std::unique_ptr<rapid::solver::Planner> p_;
+};
+
+}  // namespace
+
+TEST_CASE("judge: an observer sees every solve and changes no plan") {
+  namespace sv = rapid::solver;
+  auto track = std::make_shared<const sv::Track>(*sv::builtin_track("hairpin"));
+  std::vector<sv::SimAgent> agents(3);
+  const sv::PlannerKind kinds[] = {sv::PlannerKind::rapid, sv::PlannerKind::seibr,
+                                   sv::PlannerKind::reactive};
+  for (int i = 0; i < 3; ++i) {
+    agents[i].spec.id = "a" + std::to_string(i);
+    agents[i].spec.limits.v_max = 2.3 + 0.1 * i;
+    agents[i].planner = kinds[i];
+  }
+  sv::SimOptions so;
+  so.max_steps = 12;
+  so.grid.gap = 0.8;
+  auto run = [&](bool observed, std::vector<std::shared_ptr<CountingObserver>>* seen) {
+    auto factory = [&](sv::PlannerKind kind, const sv::RaceSetup& setup,
+                       int ego) -> sv::Result<std::unique_ptr<sv::Planner>> {
+      sv::RaceSetup s = setup;
+      if (observed) {
+        seen->push_back(std::make_shared<CountingObserver>());
+        s.solve_observer = seen->back();
+      }
+      auto p = sv::make_planner(kind, s, ego);
+      if (!p) return p.error();
+      if (kind != sv::PlannerKind::rapid) return std::move(*p);
+      return std::unique_ptr<sv::Planner>(new Certifying(std::move(*p)));
+    };
+    auto session = sv::SimSession::create(track, agents, {}, so, factory);
+    REQUIRE(session.ok());
+    while (!session->done()) REQUIRE(session->step().ok());
+    return session->result();
+  };
+  std::vector<std::shared_ptr<CountingObserver>> seen;
+  const sv::SimResult plain = run(false, nullptr);
+  const sv::SimResult observed = run(true, &seen);
+  REQUIRE(plain.log.size() == observed.log.size());
+  for (size_t k = 0; k < plain.log.size(); ++k) {
+    for (size_t i = 0; i < plain.log[k].states.size(); ++i)
+      CHECK(plain.log[k].states[i] == observed.log[k].states[i]);  // bit for bit
+    CHECK(plain.log[k].iterations == observed.log[k].iterations);
+  }
+  REQUIRE(seen.size() == 3);
+  // RAPID: at least one joint solve and two certificate best responses per step; SE-IBR: one
+  // best response per member and round; reactive: one solve per step (or two, with a retry).
+  CHECK(seen[0]->count >= 3 * so.max_steps);
+  CHECK(seen[0]->best_responses >= 2 * so.max_steps);
+  CHECK(seen[1]->count >= 2 * so.max_steps);
+  CHECK(seen[1]->later_rounds > 0);
+  CHECK(seen[2]->count >= so.max_steps);
 }
