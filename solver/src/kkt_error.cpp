@@ -1,6 +1,7 @@
 #include "kkt_error.hpp"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 
 #include "ocp_tnlp.hpp"
@@ -28,6 +29,9 @@ double product(bool finite, double slack, double multiplier) {
 
 KktError kkt_error(const NlpValues& nlp, const NlpPoint& pt) {
   const size_t n = pt.x.size(), m = pt.lambda.size();
+  assert(pt.z_l.size() == n && pt.z_u.size() == n && nlp.grad_f.size() == n &&
+         nlp.x_l.size() == n && nlp.x_u.size() == n && nlp.g.size() == m && nlp.g_l.size() == m &&
+         nlp.g_u.size() == m);
   KktError e;
   // Stationarity.
   std::vector<double> r = nlp.grad_f;

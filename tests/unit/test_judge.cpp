@@ -140,6 +140,26 @@ TEST_CASE("judge: the sign of an inequality row's multiplier") {
   CHECK(e.complementarity == doctest::Approx(0.5));
 }
 
+TEST_CASE("judge: a corrupt corpus line is an error naming what is wrong") {
+  auto corpus = io::load_corpus(kCorpus, 1000);
+  REQUIRE(corpus.ok());
+  REQUIRE(!corpus->entries.empty());
+  const std::string good = io::corpus_line(corpus->entries.front());
+  CHECK(!io::parse_corpus_line("{}", corpus->tracks).ok());
+  CHECK(!io::parse_corpus_line(good.substr(0, good.size() / 2), corpus->tracks).ok());
+  // An unknown track, and a collision row naming an agent the problem does not have.
+  io::CorpusEntry e = corpus->entries.front();
+  e.track = "nowhere";
+  auto r = io::parse_corpus_line(io::corpus_line(e), corpus->tracks);
+  REQUIRE(!r.ok());
+  CHECK(r.error().field == "problem.track");
+  e = corpus->entries.front();
+  e.problem.collisions.push_back({0, {false, 99}, 1, 0.3, false});
+  r = io::parse_corpus_line(io::corpus_line(e), corpus->tracks);
+  REQUIRE(!r.ok());
+  CHECK(r.error().field == "problem.collisions");
+}
+
 TEST_CASE("judge: recorded problems rebuild exactly and the reference solves them") {
   // Every 40th problem of each file: a few dozen, every scenario.
   auto corpus = io::load_corpus(kCorpus, 40);

@@ -131,6 +131,9 @@ Result<CorpusEntry> parse_entry(
   p.T = pj.at("T").get<int>();
   p.dt = pj.at("dt").get<double>();
   p.soft_penalty = pj.at("soft_penalty").get<double>();
+  if (p.T < 1 || p.T > 1000 || !(p.dt > 0))
+    return make_error(ErrorCode::parse_error, "T must be in [1, 1000] and dt positive",
+                      "problem.T");
   e.track = pj.at("track").get<std::string>();
   const auto it = tracks.find(e.track);
   if (it == tracks.end())
