@@ -121,8 +121,8 @@ void add_sim_command(CLI::App& app, int* code) {
                   "2.5, quadrotor 1.8)");
   add_race_flags(*sim, args->race, /*track_required=*/true);
   sim->add_option("--max-steps", args->race.sim.max_steps,
-                  "Steps before a race still running ends as stalled")
-      ->capture_default_str();
+                  "Steps before a race still running ends as stalled (default: the steps to the "
+                  "finish at half the slowest v_max, at least 600)");
   sim->add_option("--laps", args->race.laps, "Laps to the finish (closed tracks only)")
       ->capture_default_str();
   sim->add_option("--json", args->json_path, "Write the race summary and per-step log as JSON");

@@ -35,6 +35,7 @@ struct TournamentArgs {
   int jobs = 1;
   double vmax_leader = 0, vmax_middle = 0, vmax_follower = 0;  // 0: the protocol's default
   int laps = 1;
+  std::optional<bool> closed;  // --closed / --open
   std::string json_path;
   bool no_races = false;
   int race = -1;  // >= 0: re-run this race alone
@@ -355,7 +356,7 @@ int run_tournament_command(TournamentArgs args) {
 
   const std::string label =
       args.track.empty() ? (o.agents == 3 ? "narrow" : "hairpin") : args.track;
-  auto track = load_track(label, args.laps);
+  auto track = load_track(label, args.laps, args.closed);
   if (!track) return usage_error(cmd, "--track: " + track.error().message);
   if (auto errors = solver::validate(o); !errors.empty()) return report(cmd, errors);
 
@@ -409,6 +410,7 @@ void add_tournament_command(CLI::App& app, int* code) {
       "Table I; --model quadrotor: Table III; --agents 3: Table IV)");
   t->add_option("--track", args->track,
                 "Built-in track or track file (default: hairpin, or narrow with --agents 3)");
+  add_closed_flags(*t, &args->closed);
   t->add_option("--ego", args->ego, "Ego planner: rapid, reactive, seibr")->capture_default_str();
   t->add_option("--opponent", args->opponent, "Every other agent's planner")->capture_default_str();
   t->add_option("--model", args->model, "Agent model: dubins or quadrotor")->capture_default_str();
@@ -428,8 +430,9 @@ void add_tournament_command(CLI::App& app, int* code) {
   t->add_option("--vmax-follower", args->vmax_follower,
                 "Speed bound of the agent starting last [m/s] (default: 2.5 Dubins, 1.8 quadrotor "
                 "or 3 agents)");
-  t->add_option("--max-steps", o.max_steps, "Steps before a race still running ends as stalled")
-      ->capture_default_str();
+  t->add_option("--max-steps", o.max_steps,
+                "Steps before a race still running ends as stalled (default per race: the steps "
+                "to the finish at half the slowest v_max, at least 600)");
   t->add_option("--laps", args->laps, "Laps to the finish (closed tracks only)")
       ->capture_default_str();
   t->add_option("--start-speed", o.sampling.speed, "Initial speed (Dubins) [m/s]")

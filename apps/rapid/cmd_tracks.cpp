@@ -21,6 +21,7 @@ struct ShowArgs {
   std::string svg;
   bool json = false;
   double radius = 0.15;
+  std::optional<bool> closed;
 };
 
 json track_facts(const solver::Track& track, double radius) {
@@ -80,7 +81,7 @@ int run_list(bool as_json) {
 }
 
 int run_show(const ShowArgs& args) {
-  auto loaded = load_track(args.track);
+  auto loaded = load_track(args.track, 1, args.closed);
   if (!loaded) return usage_error("tracks show", loaded.error().message);
   const solver::Track& track = **loaded;
   const json facts = track_facts(track, args.radius);
@@ -136,6 +137,7 @@ void add_tracks_command(CLI::App& app, int* code) {
       ->required();
   show->add_option("--svg", args->svg, "Write the track as an SVG file");
   show->add_flag("--json", args->json, "Print the facts as JSON");
+  add_closed_flags(*show, &args->closed);
   show->add_option("--radius", args->radius,
                    "Agent radius for the curvature check [m] (default 0.15)")
       ->check(CLI::NonNegativeNumber);

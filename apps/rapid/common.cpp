@@ -111,8 +111,11 @@ bool parse_planner_list(const std::string& text, std::vector<solver::PlannerKind
 }
 
 solver::Result<std::shared_ptr<const solver::Track>> load_track(const std::string& name_or_path,
-                                                                int laps) {
-  auto track = io::resolve_track(name_or_path);
+                                                                int laps,
+                                                                std::optional<bool> closed) {
+  io::TrackFileOptions options;
+  options.closed = closed;
+  auto track = io::resolve_track(name_or_path, options);
   if (!track) return track.error();
   if (laps == track->laps()) return std::make_shared<const solver::Track>(std::move(track).value());
   if (!track->closed()) {
@@ -125,6 +128,16 @@ solver::Result<std::shared_ptr<const solver::Track>> load_track(const std::strin
   auto rebuilt = solver::Track::build(std::move(spec));
   if (!rebuilt) return rebuilt.error();
   return std::make_shared<const solver::Track>(std::move(rebuilt).value());
+}
+
+void add_closed_flags(CLI::App& command, std::optional<bool>* closed) {
+  auto* on = command.add_flag_callback(
+      "--closed", [closed] { *closed = true; },
+      "The track file is a closed track (default: the reader decides from its ends, "
+      "docs/tracks.md)");
+  auto* off = command.add_flag_callback(
+      "--open", [closed] { *closed = false; }, "The track file is an open track");
+  on->excludes(off);
 }
 
 bool write_output(const std::string& command, const std::string& path, const std::string& text) {
@@ -146,6 +159,7 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required) {
   } else {
     track->capture_default_str();
   }
+  add_closed_flags(command, &flags.closed);
   command.add_option("--model", flags.model, "Agent model: dubins or quadrotor")
       ->capture_default_str();
   command.add_option("--seed", flags.sim.seed, "Seed of the grid jitter")->capture_default_str();
@@ -197,7 +211,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
   }
   if (planners.empty()) return usage_error(command, "at least one agent is needed");
   if (flags.laps < 1) return usage_error(command, "--laps must be >= 1");
-  auto track = load_track(flags.track, flags.laps);
+  auto track = load_track(flags.track, flags.laps, flags.closed);
   if (!track) return usage_error(command, "--track: " + track.error().message);
 
   std::vector<solver::Error> errors = flags.options.validate();
@@ -217,7 +231,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
     }
     race.agents.push_back(std::move(agent));
   }
-  if (race.sim.max_steps < 1) {
+  if (race.sim.max_steps && *race.sim.max_steps < 1) {
     errors.push_back(
         solver::make_error(solver::ErrorCode::out_of_range, "max_steps must be >= 1", "max_steps"));
   }

@@ -2,6 +2,7 @@
 // Helpers shared by the `rapid` subcommands: exit codes, list parsing, error reporting, tracks.
 #include <CLI/CLI.hpp>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,9 +44,13 @@ bool parse_int_list(const std::string& text, std::vector<int>* out, std::string*
 bool parse_planner_list(const std::string& text, std::vector<solver::PlannerKind>* out,
                         std::string* message);
 
-// A built-in track name or a track file, optionally rebuilt with `laps` laps (closed tracks).
-solver::Result<std::shared_ptr<const solver::Track>> load_track(const std::string& name_or_path,
-                                                                int laps = 1);
+// A built-in track name or a track file, optionally rebuilt with `laps` laps (closed tracks);
+// `closed` forces a file closed or open (--closed / --open), else the reader decides.
+solver::Result<std::shared_ptr<const solver::Track>> load_track(
+    const std::string& name_or_path, int laps = 1, std::optional<bool> closed = std::nullopt);
+
+// --closed and --open (exclusive) on a command that takes a track; *closed is set when given.
+void add_closed_flags(CLI::App& command, std::optional<bool>* closed);
 
 // Writes text to a file; prints the failure on stderr and returns false if it cannot.
 bool write_output(const std::string& command, const std::string& path, const std::string& text);
@@ -58,6 +63,7 @@ struct RaceFlags {
   solver::PlannerOptions options;
   solver::SimOptions sim;
   int laps = 1;
+  std::optional<bool> closed;  // --closed / --open
 };
 void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required);
 

@@ -108,6 +108,22 @@ std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<A
   return states;
 }
 
+int default_max_steps(const Track& track, const std::vector<AgentSpec>& agents,
+                      const std::vector<Eigen::VectorXd>& initial_states, double dt) {
+  double v = std::numeric_limits<double>::infinity();
+  for (const AgentSpec& a : agents) v = std::min(v, a.limits.v_max);
+  double rearmost = track.finish_s();
+  for (const Eigen::VectorXd& x : initial_states) {
+    if (x.size() < 2) continue;
+    const TrackFrame global = track.locate(x(0), x(1));
+    rearmost = std::min(rearmost, unwrap_near(track, global.s, track.start_s()));
+  }
+  const double distance = track.finish_s() - rearmost;
+  if (!(v > 0) || !(dt > 0) || !std::isfinite(distance)) return kMinBudgetSteps;
+  const double steps = std::ceil(distance / (kBudgetSpeedFraction * v) / dt);
+  return static_cast<int>(std::clamp(steps, static_cast<double>(kMinBudgetSteps), 1e9));
+}
+
 Result<SimSession> SimSession::create(std::shared_ptr<const Track> track,
                                       std::vector<SimAgent> agents, PlannerOptions options,
                                       SimOptions sim, PlannerFactory factory) {
@@ -121,7 +137,7 @@ Result<SimSession> SimSession::create(std::shared_ptr<const Track> track,
     auto errors = validate(agents[i].spec, "agents[" + std::to_string(i) + "].");
     if (!errors.empty()) return errors.front();
   }
-  if (sim.max_steps < 1) {
+  if (sim.max_steps && *sim.max_steps < 1) {
     return make_error(ErrorCode::out_of_range, "max_steps must be >= 1", "max_steps");
   }
   const GridOptions& g = sim.grid;
@@ -156,6 +172,8 @@ Result<SimSession> SimSession::create(std::shared_ptr<const Track> track,
   } else {
     out.initial_ = grid_states(*track, specs, sim.grid, sim.seed);
   }
+
+  if (!sim.max_steps) sim.max_steps = default_max_steps(*track, specs, out.initial_, options.dt);
 
   RaceSetup setup{track, specs, options};
   for (std::size_t i = 0; i < agents.size(); ++i) {
@@ -208,7 +226,7 @@ void SimSession::reset() {
 }
 
 bool SimSession::done() const {
-  return steps_ >= sim_.max_steps ||
+  return steps_ >= *sim_.max_steps ||
          std::find(racing_.begin(), racing_.end(), true) == racing_.end();
 }
 
@@ -372,7 +390,7 @@ void SimSession::finish(SimResult& result) const {
 
   result.steps = steps_;
   result.stalled =
-      steps_ >= sim_.max_steps && std::find(racing_.begin(), racing_.end(), true) != racing_.end();
+      steps_ >= *sim_.max_steps && std::find(racing_.begin(), racing_.end(), true) != racing_.end();
   for (int i = 0; i < n; ++i) {
     AgentReport& r = result.agents[i];
     std::sort(r.collided_with.begin(), r.collided_with.end());

@@ -98,7 +98,7 @@ std::vector<Error> validate(const TournamentOptions& o) {
   std::vector<Error> errors = o.planner.validate();
   check(errors, o.agents == 2 || o.agents == 3, "agents", "must be 2 or 3");
   check(errors, o.starts >= 1 && o.starts <= 100000, "starts", "must be in [1, 100000]");
-  check(errors, o.max_steps >= 1, "max_steps", "must be >= 1");
+  check(errors, !o.max_steps || *o.max_steps >= 1, "max_steps", "must be >= 1");
   if (!o.v_max_by_position.empty()) {
     check(errors, static_cast<int>(o.v_max_by_position.size()) == o.agents, "v_max_by_position",
           "must list one speed per agent");

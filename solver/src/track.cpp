@@ -15,8 +15,15 @@ namespace {
 using Eigen::Matrix2d;
 using Eigen::Vector2d;
 
-constexpr double kTargetSpacing = 0.1;     // knot spacing of the arc-length spline [m]
-constexpr int kMaxSegments = 40000;        // keeps long circuits (a few km) cheap to build
+// Knot spacing of the arc-length spline [m]: a tenth of the input's typical (median) point
+// spacing, within [kMinKnotSpacing, kMaxKnotSpacing]. Tracks with points every 1 m or closer (the
+// built-ins, the test tracks, F1TENTH's 0.4 m) get 0.1 m knots as before; TUM's full-size circuits
+// (points every ~5 m, radii above 15 m) 0.5 m, which keeps their build cheap (a 7 km track: 14.5k
+// segments instead of 40k; build time and memory are linear in the segments, docs/tracks.md).
+constexpr double kMinKnotSpacing = 0.1;
+constexpr double kMaxKnotSpacing = 0.5;
+constexpr double kKnotsPerInputSpacing = 10.0;
+constexpr int kMaxSegments = 40000;        // the knot spacing grows beyond this (tracks > 20 km)
 constexpr int kArcLengthPasses = 2;        // reparametrisation passes, see build()
 constexpr double kProjectWindow = 3.0;     // half-width of project()'s search window [m]
 constexpr double kProjectScanStep = 0.25;  // distance between the window's samples [m]
@@ -298,7 +305,12 @@ Result<Track> Track::build(TrackSpec spec) {
     if (pass == 0) {
       m.input_s.assign(big_s.begin(), big_s.begin() + n);
       m.length = big_s[mc];
-      nseg = std::clamp(static_cast<int>(std::ceil(m.length / kTargetSpacing)), m.closed ? 8 : 4,
+      std::vector<double> chords(m1);
+      for (int k = 0; k < m1; ++k) chords[k] = u[k + 1] - u[k];
+      std::nth_element(chords.begin(), chords.begin() + m1 / 2, chords.end());
+      const double spacing =
+          std::clamp(chords[m1 / 2] / kKnotsPerInputSpacing, kMinKnotSpacing, kMaxKnotSpacing);
+      nseg = std::clamp(static_cast<int>(std::ceil(m.length / spacing)), m.closed ? 8 : 4,
                         kMaxSegments);
     } else {
       // Input points keep their place along the curve; their s scales with the new length.

@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -287,4 +288,56 @@ TEST_CASE("track files work wherever a track name does; a malformed file exits 2
                         "/malformed.csv --planners reactive");
   CHECK(bad.code == 2);
   CHECK(contains(bad.err, "malformed.csv"));
+}
+
+TEST_CASE("closed circuits without a repeated first point: --closed / --open on every command") {
+  const std::string tenth = std::string(RAPID_TEST_DATA_DIR) + "/circuit_tenth.csv";
+  const std::string full = std::string(RAPID_TEST_DATA_DIR) + "/circuit_7km.csv";
+  for (const std::string& file : {tenth, full}) {
+    CAPTURE(file);
+    const Run show = rapid("tracks show " + file + " --json");
+    REQUIRE_MESSAGE(show.code == 0, show.err);
+    CHECK(json::parse(show.out)["closed"] == true);
+    CHECK(rapid("tracks show " + file + " --closed").code == 0);
+  }
+  // Forced open, the 1:10 circuit's ends overlap: refused, saying how it reads without --open.
+  const Run open = rapid("tracks show " + tenth + " --open");
+  CHECK(open.code == 2);
+  CHECK(contains(open.err, "overlaps itself"));
+  CHECK(contains(open.err, "forced open by the closed option"));
+  CHECK(contains(open.err, "without it the file reads as closed"));
+  CHECK(rapid("tracks show " + tenth + " --open --closed").code == 2);
+  CHECK(contains(rapid("tracks show oval --open").err, "cannot change whether built-in track"));
+  for (const std::string& cmd :
+       {"sim --planners reactive --max-steps 2 --track ", "bench --agents 2 --steps 2 --track ",
+        "tournament --starts 1 --max-steps 2 --track "}) {
+    CAPTURE(cmd);
+    const Run ok = rapid(cmd + tenth + " --closed");
+    CHECK_MESSAGE(ok.code == 0, ok.err);
+    const Run refused = rapid(cmd + tenth + " --open");
+    CHECK(refused.code == 2);
+    CHECK(contains(refused.err, "forced open by the closed option"));
+  }
+}
+
+TEST_CASE("rapid sim: the default step budget follows the track, and a 1:10 race finishes") {
+  // 382 m at 1:10 with two agents: ~1500 steps; the fixed 600 of old stalled such races.
+  const fs::path path = scratch_dir() / "tenth.json";
+  const Run r =
+      rapid("sim --track " + std::string(RAPID_TEST_DATA_DIR) +
+            "/circuit_tenth.csv --planners rapid,reactive --no-log --json " + path.string());
+  REQUIRE_MESSAGE(r.code == 0, r.err);
+  const json d = json::parse(slurp(path));
+  // From the rear slot (1.7 m behind the line) to the finish at half of 2.5 m/s, dt 0.1 s.
+  const double distance = d["track"]["finish_s"].get<double>() + 0.5 + 1.2;
+  CHECK(d["max_steps"] == static_cast<int>(std::ceil(distance / 1.25 / 0.1)));
+  CHECK(d["stalled"] == false);
+  CHECK(d["finished"] == json::array({true, true}));
+  CHECK(d["steps"].get<int>() > 600);
+  // Short tracks keep the old 600.
+  const fs::path hairpin = scratch_dir() / "hairpin_budget.json";
+  REQUIRE(
+      rapid("sim --track hairpin --planners reactive --no-log --json " + hairpin.string()).code ==
+      0);
+  CHECK(json::parse(slurp(hairpin))["max_steps"] == 600);
 }

@@ -8,6 +8,7 @@
 #include <memory>
 #include <numbers>
 
+#include "rapid/io/track_files.hpp"
 #include "rapid/solver/simulator.hpp"
 #include "rapid/solver/track.hpp"
 #include "support/scene.hpp"
@@ -914,4 +915,76 @@ TEST_CASE("session with real planners: RAPID reports the joint plan, reactive it
   auto whole = Simulator::create(track, agents, PlannerOptions{}, sim);
   REQUIRE(whole.ok());
   check_same_result(live.result(), whole->run());
+}
+
+TEST_CASE("default step budget: the distance to the finish at half the slowest v_max, >= 600") {
+  auto tenth = rapid::io::load_track_file(std::string(RAPID_TEST_DATA_DIR) + "/circuit_tenth.csv");
+  REQUIRE(tenth.ok());
+  auto track = std::make_shared<const Track>(std::move(tenth).value());
+  std::vector<AgentSpec> agents(3);
+  for (int i = 0; i < 3; ++i) {
+    agents[i].id = "a" + std::to_string(i);
+    agents[i].limits = default_limits(ModelKind::dubins);
+  }
+  agents[2].limits.v_max = 2.0;  // the slowest sets the pace
+  const auto x0 = grid_states(*track, agents, GridOptions{}, 1);
+  // The rear slot is 0.5 + 2 * 1.2 m behind the start line; the finish is one lap on.
+  const double distance = track->length() + 0.5 + 2.4;
+  const int expected = static_cast<int>(std::ceil(distance / (0.5 * 2.0) / 0.1));
+  CHECK(default_max_steps(*track, agents, x0, 0.1) == expected);
+  CHECK(default_max_steps(*track, agents, x0, 0.05) == doctest::Approx(2 * expected).epsilon(1e-3));
+  auto laps = track->spec();
+  laps.laps = 2;
+  auto two = Track::build(laps);
+  REQUIRE(two.ok());
+  CHECK(default_max_steps(*two, agents, x0, 0.1) ==
+        static_cast<int>(std::ceil((distance + track->length()) / (0.5 * 2.0) / 0.1)));
+  // Short tracks keep 600.
+  auto hairpin = builtin_track("hairpin");
+  REQUIRE(hairpin.ok());
+  CHECK(default_max_steps(*hairpin, agents, grid_states(*hairpin, agents, GridOptions{}, 1), 0.1) ==
+        kMinBudgetSteps);
+  // A session fills it in; an explicit one stays.
+  std::vector<SimAgent> sim_agents;
+  for (const auto& a : agents) sim_agents.push_back(SimAgent{a, PlannerKind::reactive});
+  auto session = SimSession::create(track, sim_agents, PlannerOptions{}, SimOptions{});
+  REQUIRE(session.ok());
+  CHECK(session->sim_options().max_steps == expected);
+  SimOptions fixed;
+  fixed.max_steps = 7;
+  auto session7 = SimSession::create(track, sim_agents, PlannerOptions{}, fixed);
+  REQUIRE(session7.ok());
+  CHECK(session7->sim_options().max_steps == 7);
+}
+
+TEST_CASE("a race on a full-size circuit (TUM convention) finishes within the default budget") {
+  // A 400 m stretch of the 7.2 km generated circuit (points every 5 m, half-widths 4.5-7 m)
+  // through its 20 m hairpin and the kinks after it, as an open track; full-size speeds (8 m/s).
+  // The whole lap is too long for a unit test (docs/tracks.md has its figures).
+  auto full = rapid::io::load_track_file(std::string(RAPID_TEST_DATA_DIR) + "/circuit_7km.csv");
+  REQUIRE(full.ok());
+  TrackSpec part;
+  part.name = "stretch";
+  for (int k = 220; k <= 300; ++k) part.points.push_back(full->spec().points[k]);
+  auto built = Track::build(part);
+  REQUIRE_MESSAGE(built.ok(), (built.ok() ? "" : built.error().message));
+  auto track = std::make_shared<const Track>(std::move(built).value());
+  CHECK(track->length() == doctest::Approx(400).epsilon(0.01));
+  CHECK(track->min_radius_of_curvature() < 25);  // the hairpin is in it
+  std::vector<SimAgent> agents(2);
+  for (int i = 0; i < 2; ++i) {
+    agents[i].spec.id = "a" + std::to_string(i);
+    agents[i].spec.limits = default_limits(ModelKind::dubins);
+    agents[i].spec.limits.v_max = 8.0;
+    agents[i].planner = i == 0 ? PlannerKind::rapid : PlannerKind::reactive;
+  }
+  auto sim = Simulator::create(track, agents, PlannerOptions{}, SimOptions{});
+  REQUIRE(sim.ok());
+  const SimResult r = sim->run();
+  CHECK(!r.stalled);
+  for (const auto& a : r.agents) {
+    CHECK(a.finished);
+    CHECK(a.collisions == 0);
+  }
+  CHECK(r.steps < *sim->sim_options().max_steps);
 }

@@ -1,6 +1,8 @@
 // Track files (TUM CSV, JSON), resolve_track, and the SVG renderer.
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -39,20 +41,117 @@ std::string square_csv(bool repeat_first) {
 }  // namespace
 
 TEST_CASE("TUM CSV: closed detection drops the repeated point") {
-  auto spec = io::parse_tum_csv(square_csv(true));
+  io::TrackReading how;
+  auto spec = io::parse_tum_csv(square_csv(true), {}, &how);
   REQUIRE(spec.ok());
   CHECK(spec->closed);
   CHECK(spec->points.size() == 40);
-  auto open = io::parse_tum_csv(square_csv(false));
-  REQUIRE(open.ok());
-  CHECK(!open->closed);
-  CHECK(open->points.size() == 40);
+  CHECK(how.closed_by == io::TrackReading::ClosedBy::repeated_point);
+  // Without the repeat the last point is one spacing from the first: closed too (TUM's way).
+  auto gap = io::parse_tum_csv(square_csv(false), {}, &how);
+  REQUIRE(gap.ok());
+  CHECK(gap->closed);
+  CHECK(gap->points.size() == 40);
+  CHECK(how.closed_by == io::TrackReading::ClosedBy::short_gap);
+  CHECK(how.gap == doctest::Approx(how.spacing));
   io::TrackFileOptions force;
-  force.closed = true;
-  auto forced = io::parse_tum_csv(square_csv(false), force);
+  force.closed = false;
+  auto forced = io::parse_tum_csv(square_csv(true), force, &how);
   REQUIRE(forced.ok());
-  CHECK(forced->closed);
-  CHECK(forced->points.size() == 40);
+  CHECK(!forced->closed);
+  CHECK(forced->points.size() == 41);  // an open track keeps every point
+  CHECK(how.closed_by == io::TrackReading::ClosedBy::option);
+  CHECK(how.ends == io::TrackReading::ClosedBy::repeated_point);
+}
+
+TEST_CASE("TUM CSV: ends too far apart, or a gap that folds back, read open") {
+  // A quarter of the square's points left out: the gap is ten spacings.
+  std::string csv = square_csv(false);
+  for (int k = 0; k < 10; ++k) csv.erase(csv.rfind('\n', csv.size() - 2) + 1);
+  io::TrackReading how;
+  auto arc = io::parse_tum_csv(csv, {}, &how);
+  REQUIRE(arc.ok());
+  CHECK(!arc->closed);
+  CHECK(arc->points.size() == 30);
+  CHECK(how.closed_by == io::TrackReading::ClosedBy::open_ends);
+  // Out along y = 0 and back along y = 0.6: the last point is 0.6 m (1.2 spacings) beside the
+  // first, but closing the gap would turn by 90 degrees twice: an open hairpin, not a loop.
+  std::ostringstream os;
+  for (int i = 0; i <= 20; ++i) os << 0.5 * i << ",0,0.2,0.2\n";
+  for (int i = 20; i >= 0; --i) os << 0.5 * i << ",0.6,0.2,0.2\n";
+  auto hairpin = io::parse_tum_csv(os.str(), {}, &how);
+  REQUIRE(hairpin.ok());
+  CHECK(!hairpin->closed);
+  CHECK(how.gap == doctest::Approx(0.6));
+  CHECK(how.spacing == doctest::Approx(0.5));
+}
+
+TEST_CASE("TUM CSV: generated circuits in the TUM and F1TENTH conventions load closed") {
+  // make_tracks.py: a 7.2 km full-size circuit (points every 5 m, half-widths 4.5-7 m) and a
+  // 382 m circuit at 1:10 (points every 0.4 m, half-widths 1.1 m); neither repeats its first point.
+  struct Case {
+    std::string file;
+    size_t points;
+    double length;
+    bool gap_overlaps;  // 4 points short, the open ends are closer than their half-widths
+  };
+  for (const Case& c :
+       {Case{"circuit_7km", 1448, 7237.7, false}, Case{"circuit_tenth", 954, 381.6, true}}) {
+    CAPTURE(c.file);
+    const std::string path = kData + "/" + c.file + ".csv";
+    auto t = io::load_track_file(path);
+    REQUIRE_MESSAGE(t.ok(), (t.ok() ? "" : t.error().message));
+    CHECK(t->closed());
+    CHECK(t->spec().points.size() == c.points);
+    CHECK(t->length() == doctest::Approx(c.length).epsilon(1e-3));
+    CHECK(t->curvature_issues(0.15).empty());
+    // s is arc length: |dc/ds| = 1 by central differences, on straights, arcs and their joins.
+    double worst = 0;
+    for (double s = 0; s < t->length(); s += t->length() / 997.0) {
+      const double d = (t->position(s + 1e-4) - t->position(s - 1e-4)).norm() / 2e-4;
+      worst = std::max(worst, std::abs(d - 1.0));
+    }
+    CHECK(worst < 1e-4);
+    // The seam is smooth: no kink where the last point joins the first.
+    CHECK(std::abs(t->curvature(0.0)) < 0.05);
+
+    // Forced open, the ends overlap; the message says how the file would read without it.
+    io::TrackFileOptions open;
+    open.closed = false;
+    auto refused = io::load_track_file(path, open);
+    REQUIRE(!refused.ok());
+    CHECK(refused.error().code == solver::ErrorCode::invalid_track);
+    CHECK(count(refused.error().message, "overlaps itself") == 1);
+    CHECK(count(refused.error().message, "forced open by the closed option") == 1);
+    CHECK(count(refused.error().message, "without it the file reads as closed") == 1);
+
+    // Its last four points missing, the gap (five spacings) is too wide to close by itself: read
+    // as open. At 1:10 the open ends overlap and the message says how to force it closed.
+    std::ifstream in(path);
+    std::stringstream text;
+    text << in.rdbuf();
+    std::string csv = text.str();
+    for (int k = 0; k < 4; ++k) csv.erase(csv.rfind('\n', csv.size() - 2) + 1);
+    io::TrackReading how;
+    auto spec = io::parse_tum_csv(csv, {}, &how);
+    REQUIRE(spec.ok());
+    CHECK(!spec->closed);
+    CHECK(how.closed_by == io::TrackReading::ClosedBy::open_ends);
+    CHECK(how.gap == doctest::Approx(5 * how.spacing).epsilon(1e-3));
+    auto built = io::build_read_track(*spec, how);
+    CHECK(built.ok() == !c.gap_overlaps);
+    if (!built.ok()) {
+      CHECK(count(built.error().message, "read as an open track: its last point is 2 m") == 1);
+      CHECK(count(built.error().message,
+                  "force it closed (rapid: --closed; upload: ?closed=true)") == 1);
+    }
+    io::TrackFileOptions closed;
+    closed.closed = true;
+    auto forced = io::parse_tum_csv(csv, closed, &how);
+    REQUIRE(forced.ok());
+    auto ok = io::build_read_track(*forced, how);
+    CHECK_MESSAGE(ok.ok(), (ok.ok() ? "" : ok.error().message));
+  }
 }
 
 TEST_CASE("TUM CSV: open defaults and overrides") {

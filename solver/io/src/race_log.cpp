@@ -116,7 +116,7 @@ std::string race_json_of(const Race& sim, const SimResult& result, const RaceJso
   json out{{"schema", kRaceLogSchema},
            {"track", track_json(sim.track(), options.track_label)},
            {"seed", sim.sim_options().seed},
-           {"max_steps", sim.sim_options().max_steps},
+           {"max_steps", sim.sim_options().max_steps.value_or(0)},
            {"options", planner_options_json(sim.options())},
            {"grid", grid_json(sim.sim_options())},
            {"agents", agents},

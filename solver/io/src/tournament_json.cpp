@@ -163,7 +163,7 @@ std::string tournament_json(const solver::Track& track, const solver::Tournament
       {"model", solver::to_string(o.model)},
       {"agents", o.agents},
       {"seed", o.seed},
-      {"max_steps", o.max_steps},
+      {"max_steps", o.max_steps ? nlohmann::json(*o.max_steps) : nlohmann::json(nullptr)},
       {"v_max_by_position", o.v_max_by_position},
       {"options", planner_options_json(p)},
       {"sampling",

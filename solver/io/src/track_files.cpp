@@ -1,5 +1,6 @@
 #include "rapid/io/track_files.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
@@ -48,9 +49,45 @@ std::string num(double v) {
   return nlohmann::json(v).dump();
 }
 
+std::string fmt(double v) {
+  std::ostringstream os;
+  os.precision(4);
+  os << v;
+  return os.str();
+}
+
+double turn_deg(const TrackPoint& a, const TrackPoint& b, const TrackPoint& c) {
+  const double ux = b.x - a.x, uy = b.y - a.y, vx = c.x - b.x, vy = c.y - b.y;
+  return std::abs(std::atan2(ux * vy - uy * vx, ux * vx + uy * vy)) * 180.0 /
+         3.14159265358979323846;
+}
+
+// Whether the points close by themselves (docs/tracks.md, "TUM racetrack CSV").
+TrackReading read_ends(const std::vector<TrackPoint>& pts) {
+  TrackReading r;
+  const std::size_t n = pts.size();
+  std::vector<double> d(n - 1);
+  for (std::size_t i = 1; i < n; ++i)
+    d[i - 1] = std::hypot(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
+  std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2), d.end());
+  r.spacing = d[d.size() / 2];
+  r.gap = std::hypot(pts.back().x - pts.front().x, pts.back().y - pts.front().y);
+  r.closed_by = TrackReading::ClosedBy::open_ends;
+  if (!std::isfinite(r.gap) || !std::isfinite(r.spacing)) return r;
+  if (r.gap <= 1e-3 * r.spacing) {
+    r.closed_by = TrackReading::ClosedBy::repeated_point;
+  } else if (n >= 4 && r.gap <= kClosingGapSpacings * r.spacing &&
+             turn_deg(pts[n - 2], pts[n - 1], pts[0]) <= kClosingMaxTurnDeg &&
+             turn_deg(pts[n - 1], pts[0], pts[1]) <= kClosingMaxTurnDeg) {
+    r.closed_by = TrackReading::ClosedBy::short_gap;
+  }
+  return r;
+}
+
 }  // namespace
 
-Result<TrackSpec> parse_tum_csv(std::string_view text, const TrackFileOptions& options) {
+Result<TrackSpec> parse_tum_csv(std::string_view text, const TrackFileOptions& options,
+                                TrackReading* reading) {
   TrackSpec spec;
   spec.name = "csv";
   int line_no = 0;
@@ -89,15 +126,21 @@ Result<TrackSpec> parse_tum_csv(std::string_view text, const TrackFileOptions& o
   auto& pts = spec.points;
   if (pts.size() < 2)
     return parse_error("expected at least 4 points, got " + std::to_string(pts.size()));
-  double total = 0;
-  for (size_t i = 1; i < pts.size(); ++i)
-    total += std::hypot(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
-  const double spacing = total / static_cast<double>(pts.size() - 1);
-  const bool repeats =
-      std::hypot(pts.back().x - pts.front().x, pts.back().y - pts.front().y) <= 1e-3 * spacing;
-  spec.closed = options.closed.value_or(repeats);
-  if (spec.closed && repeats) pts.pop_back();
+  TrackReading how = read_ends(pts);
+  const bool repeats = how.closed_by == TrackReading::ClosedBy::repeated_point;
+  spec.closed = how.closed_by == TrackReading::ClosedBy::repeated_point ||
+                how.closed_by == TrackReading::ClosedBy::short_gap;
+  how.ends = how.closed_by;
+  if (options.closed) {
+    spec.closed = *options.closed;
+    how.closed_by = TrackReading::ClosedBy::option;
+  }
+  if (spec.closed && repeats) {
+    pts.pop_back();
+    how.gap = std::hypot(pts.back().x - pts.front().x, pts.back().y - pts.front().y);
+  }
   apply_options(spec, options);
+  if (reading) *reading = how;
   return spec;
 }
 
@@ -180,6 +223,69 @@ std::string track_to_json(const solver::Track& track) {
   return os.str();
 }
 
+Result<TrackSpec> parse_track_text(std::string_view text, TrackFormat format,
+                                   const TrackFileOptions& options, TrackReading* reading) {
+  if (format == TrackFormat::tum_csv) return parse_tum_csv(text, options, reading);
+  auto spec = parse_track_json(text);
+  if (!spec) return spec;
+  apply_options(*spec, options);
+  TrackReading how;
+  how.closed_by = TrackReading::ClosedBy::file;
+  if (options.closed) {
+    spec->closed = *options.closed;
+    how.closed_by = TrackReading::ClosedBy::option;
+  }
+  if (reading) *reading = how;
+  return spec;
+}
+
+Result<solver::Track> build_read_track(TrackSpec spec, const TrackReading& reading) {
+  const bool closed = spec.closed;
+  auto track = solver::Track::build(std::move(spec));
+  if (track) return track;
+  using By = TrackReading::ClosedBy;
+  const std::string gap = "its last point is " + fmt(reading.gap) + " m from its first (" +
+                          fmt(reading.gap / reading.spacing) + " times the typical spacing of " +
+                          fmt(reading.spacing) + " m)";
+  const std::string force_closed = "force it closed (rapid: --closed; upload: ?closed=true)";
+  const std::string force_open = "force it open (rapid: --open; upload: ?closed=false)";
+  std::string hint;
+  switch (reading.closed_by) {
+    case By::file:
+      hint = closed ? "read as a closed track (\"closed\": true in the file); if it is open, set "
+                      "\"closed\": false or " +
+                          force_open
+                    : "read as an open track (\"closed\" false or absent in the file); if it is "
+                      "closed, set \"closed\": true or " +
+                          force_closed;
+      break;
+    case By::option:
+      hint = std::string("forced ") + (closed ? "closed" : "open") + " by the closed option";
+      if (reading.ends == By::short_gap && !closed) {
+        hint += "; without it the file reads as closed: " + gap;
+      } else if (reading.ends == By::repeated_point && !closed) {
+        hint += "; without it the file reads as closed (its last point repeats the first)";
+      } else if (reading.ends == By::open_ends && closed && reading.spacing > 0) {
+        hint += "; without it the file reads as open: " + gap;
+      }
+      break;
+    case By::repeated_point:
+      hint =
+          "read as a closed track (its last point repeats the first); if it is open, " + force_open;
+      break;
+    case By::short_gap:
+      hint = "read as a closed track: " + gap + "; if it is open, " + force_open;
+      break;
+    case By::open_ends:
+      hint = "read as an open track: " + gap +
+             ", too far or too sharp a turn to close by itself; if it is closed, " + force_closed;
+      break;
+  }
+  solver::Error e = track.error();
+  e.message += " (" + hint + ")";
+  return e;
+}
+
 Result<solver::Track> load_track_file(const std::string& path, const TrackFileOptions& options) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return make_error(ErrorCode::io_error, "cannot open track file '" + path + "'", "track");
@@ -189,30 +295,27 @@ Result<solver::Track> load_track_file(const std::string& path, const TrackFileOp
   const std::filesystem::path p(path);
   std::string ext = p.extension().string();
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  Result<TrackSpec> spec = parse_error("");
+  TrackFileOptions o = options;
+  TrackFormat format = TrackFormat::tum_csv;
   if (ext == ".csv") {
-    TrackFileOptions o = options;
     if (!o.name) o.name = p.stem().string();
-    spec = parse_tum_csv(text, o);
   } else if (ext == ".json") {
-    spec = parse_track_json(text);
-    if (spec.ok()) {
-      if (spec->name.empty()) spec->name = p.stem().string();
-      apply_options(*spec, options);
-      if (options.closed) spec->closed = *options.closed;
-    }
+    format = TrackFormat::json;
   } else {
     return make_error(
         ErrorCode::parse_error,
         "'" + path + "': unknown track file extension '" + ext + "' (expected .csv or .json)",
         "track");
   }
+  TrackReading reading;
+  auto spec = parse_track_text(text, format, o, &reading);
   if (!spec.ok()) {
     solver::Error e = spec.error();
     e.message = path + ": " + e.message;
     return e;
   }
-  auto track = solver::Track::build(std::move(spec).value());
+  if (spec->name.empty()) spec->name = p.stem().string();
+  auto track = build_read_track(std::move(spec).value(), reading);
   if (!track.ok()) {
     solver::Error e = track.error();
     e.message = path + ": " + e.message;

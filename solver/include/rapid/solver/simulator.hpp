@@ -49,8 +49,21 @@ inline double unit_draw(std::mt19937_64& rng) {
   return static_cast<double>(rng() >> 11) * 0x1.0p-53;
 }
 
+// Default step budget of a race (SimOptions::max_steps unset): the steps to drive from the
+// rearmost agent's start to the finish line at kBudgetSpeedFraction of the slowest agent's v_max,
+// never fewer than kMinBudgetSteps (the old fixed budget: short tracks keep it). Races on the
+// test circuits average 0.7-0.9 of v_max (docs/tracks.md); half leaves room for a slow race.
+inline constexpr double kBudgetSpeedFraction = 0.5;
+inline constexpr int kMinBudgetSteps = 600;
+// The rule above for agents starting from `initial_states` (race order); progress at the start
+// as the simulator measures it (closed tracks: unwrapped near the start line).
+int default_max_steps(const Track& track, const std::vector<AgentSpec>& agents,
+                      const std::vector<Eigen::VectorXd>& initial_states, double dt);
+
 struct SimOptions {
-  int max_steps = 600;  // a race still running after this many steps is stalled and ends
+  // A race still running after this many steps is stalled and ends. Unset: default_max_steps()
+  // (SimSession::create fills it in: sim_options().max_steps always has a value).
+  std::optional<int> max_steps;
   std::uint64_t seed = 1;
   GridOptions grid;
   // Explicit initial states (race order); overrides the grid when set.

@@ -77,8 +77,8 @@ struct TournamentOptions {
   std::uint64_t seed = 7;
   // Speed bound by starting position (front first), one per agent. Empty: default_speeds().
   std::vector<double> v_max_by_position;
-  PlannerOptions planner;  // deadline_ms is ignored (0: iteration caps only)
-  int max_steps = 600;     // per race
+  PlannerOptions planner;        // deadline_ms is ignored (0: iteration caps only)
+  std::optional<int> max_steps;  // per race; unset: default_max_steps() of each race
   StartSampling sampling;
 };
 
