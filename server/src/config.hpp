@@ -19,8 +19,10 @@ struct Limits {
   std::size_t max_body_bytes = 1u << 20;
   int max_track_points = 20000;
   // Centerline length (as a polyline through the points) of an uploaded track: building a
-  // track costs time in proportion to it (0.1 m spline knots).
-  double max_track_length_m = 1000.0;
+  // track costs time and memory in proportion to its spline knots (docs/tracks.md: a 7 km TUM
+  // circuit ~0.3 s, ~60 MB). 10 km admits every circuit of the TUM racetrack database (the
+  // longest, Spa, is 7.0 km) with room to spare.
+  double max_track_length_m = 10000.0;
   double state_margin_m = 5.0;  // how far outside the track's bounding box a state may be [m]
   double max_speed = 20.0;      // physical speed limit of a state [m/s]
   int queue_per_race = 8;       // plan requests waiting for one race (429 beyond)
@@ -29,7 +31,9 @@ struct Limits {
   int request_timeout_ms = 10000;  // reading one request, and waiting for its worker
   int idle_timeout_ms = 60000;     // keep-alive connections with no request
   int max_log_records = 1000000;   // per race; more is refused (never silently dropped)
-  int max_sim_steps = 20000;
+  // A simulation's max_steps, given or by default (solver::default_max_steps: a 7.2 km lap with
+  // Dubins' default 2.5 m/s needs ~58000).
+  int max_sim_steps = 100000;
   // A plan with a deadline waits for its worker at most this long past the deadline, then is
   // answered 503 overloaded (its worker's answer is dropped); also a plan whose worker's queue
   // is expected to take longer than its deadline is refused at once (docs/load.md).

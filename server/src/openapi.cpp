@@ -145,6 +145,14 @@ Json Router::openapi() const {
                         {"in", "query"},
                         {"required", true},
                         {"schema", {{"type", "string"}, {"pattern", "^[A-Za-z0-9_-]{1,64}$"}}}});
+      params.push_back(
+          {{"name", "closed"},
+           {"in", "query"},
+           {"required", false},
+           {"description",
+            "force the track closed or open; unset: the reader decides from the points' ends "
+            "(docs/tracks.md)"},
+           {"schema", {{"type", "string"}, {"enum", {"true", "false"}}}}});
     }
     if (r.pattern == "/api/v1/races/{id}/log") {
       for (const char* q : {"from", "limit"}) {

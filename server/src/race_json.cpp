@@ -99,9 +99,13 @@ Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits,
     read_planner_options(r, limits, &def.options);
     if (!r.ok()) return r.error();
   }
+  bool steps_given = false;
   if (sim) {
     ObjectReader r(*sim, "simulation");
-    if (auto v = r.integer("max_steps")) def.sim.max_steps = *v;
+    if (auto v = r.integer("max_steps")) {
+      def.sim.max_steps = *v;
+      steps_given = true;
+    }
     if (auto v = r.integer("seed")) {
       if (*v < 0) r.fail(api_error(422, "out_of_range", "seed >= 0", r.field("seed")));
       def.sim.seed = static_cast<std::uint64_t>(*v);
@@ -200,7 +204,24 @@ Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits,
     }
     return e;
   }
+  if (!steps_given) def.sim.max_steps = default_max_steps(def, *track, limits);
   return def;
+}
+
+int default_max_steps(const RaceDef& def, const solver::Track& track, const Limits& limits) {
+  std::vector<solver::AgentSpec> specs;
+  std::vector<Eigen::VectorXd> x0;
+  for (const auto& a : def.agents) {
+    specs.push_back(a.spec);
+    if (a.initial_state) x0.push_back(*a.initial_state);
+  }
+  if (x0.size() != specs.size()) {  // the grid, as the simulation places it
+    solver::GridOptions grid;
+    grid.jitter = def.sim.grid_jitter;
+    x0 = solver::grid_states(track, specs, grid, def.sim.seed);
+  }
+  return std::min(solver::default_max_steps(track, specs, x0, def.options.dt),
+                  limits.max_sim_steps);
 }
 
 Json race_def_json(const RaceDef& def) {

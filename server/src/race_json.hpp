@@ -22,7 +22,8 @@ struct RaceAgent {
 };
 
 struct SimSettings {
-  int max_steps = 600;
+  // parse_race_def fills it in when the definition has none: default_max_steps() below.
+  int max_steps = solver::kMinBudgetSteps;
   std::uint64_t seed = 1;
   double grid_jitter = 0.0;  // [m]
 };
@@ -42,6 +43,9 @@ using TrackLookup = std::function<std::shared_ptr<const solver::Track>(const std
 
 // A race definition (POST /api/v1/races). Tracks are looked up by name (404 if unknown).
 Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits, const TrackLookup& tracks);
+// The simulation's step budget when the definition gives none: solver::default_max_steps from
+// the agents' initial states (or the grid), at most limits.max_sim_steps.
+int default_max_steps(const RaceDef& def, const solver::Track& track, const Limits& limits);
 // The definition with every default filled in: parse_race_def(race_def_json(d)) == d.
 Json race_def_json(const RaceDef& def);
 

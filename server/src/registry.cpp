@@ -13,6 +13,30 @@ namespace rapid::server {
 
 namespace {
 
+// A stored track's format: "csv" or "json", with ";closed=true" or ";closed=false" when the
+// upload forced it (the source stays the file as uploaded). Upload and reload read tracks
+// through this one function.
+std::string stored_format(bool csv, std::optional<bool> closed) {
+  std::string f = csv ? "csv" : "json";
+  if (closed) f += *closed ? ";closed=true" : ";closed=false";
+  return f;
+}
+
+solver::Result<solver::TrackSpec> read_stored_track(const std::string& format,
+                                                    const std::string& source,
+                                                    const std::string& name,
+                                                    io::TrackReading* reading) {
+  const auto semi = format.find(';');
+  const std::string base = format.substr(0, semi);
+  io::TrackFileOptions options;
+  options.name = name;
+  if (semi != std::string::npos) options.closed = format.substr(semi) == ";closed=true";
+  auto spec = io::parse_track_text(
+      source, base == "csv" ? io::TrackFormat::tum_csv : io::TrackFormat::json, options, reading);
+  if (spec) spec->name = name;
+  return spec;
+}
+
 std::int64_t now_ms() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
              std::chrono::system_clock::now().time_since_epoch())
@@ -110,17 +134,14 @@ int Registry::race_count() const {
 void Registry::reload() {
   std::string error;
   for (const auto& t : store_->tracks(&error)) {
-    solver::Result<solver::TrackSpec> spec =
-        t.format == "csv"
-            ? io::parse_tum_csv(t.source, io::TrackFileOptions{t.name, {}, {}, {}, {}})
-            : io::parse_track_json(t.source);
+    io::TrackReading reading;
+    auto spec = read_stored_track(t.format, t.source, t.name, &reading);
     if (!spec) {
       spdlog::error("stored track '{}' cannot be parsed any more: {}", t.name,
                     spec.error().message);
       continue;
     }
-    spec->name = t.name;
-    auto track = solver::Track::build(std::move(*spec));
+    auto track = io::build_read_track(std::move(*spec), reading);
     if (!track) {
       spdlog::error("stored track '{}' cannot be built: {}", t.name, track.error().message);
       continue;
@@ -230,25 +251,18 @@ Expected<Json> Registry::get_track(const std::string& name) const {
 }
 
 Expected<Json> Registry::upload_track(const std::string& name, const std::string& content_type,
-                                      const std::string& body) {
+                                      const std::string& body, std::optional<bool> closed) {
   if (!is_plain_identifier(name)) {
     return api_error(400, "invalid_name", "track names are [A-Za-z0-9_-]{1,64}", "name");
   }
   const std::string type = media_type(content_type);
-  solver::Result<solver::TrackSpec> spec = solver::make_error(solver::ErrorCode::parse_error, "");
-  std::string format;
-  if (type == "text/csv") {
-    format = "csv";
-    io::TrackFileOptions options;
-    options.name = name;
-    spec = io::parse_tum_csv(body, options);
-  } else if (type == "application/json") {
-    format = "json";
-    spec = io::parse_track_json(body);
-  } else {
+  if (type != "text/csv" && type != "application/json") {
     return api_error(415, "unsupported_media_type",
                      "a track is text/csv (TUM racetrack format) or application/json");
   }
+  const std::string format = stored_format(type == "text/csv", closed);
+  io::TrackReading reading;
+  auto spec = read_stored_track(format, body, name, &reading);
   if (!spec) return api_error(400, "invalid_track", spec.error().message, spec.error().field);
   if (static_cast<int>(spec->points.size()) > config_.limits.max_track_points) {
     return api_error(422, "out_of_range",
@@ -261,13 +275,13 @@ Expected<Json> Registry::upload_track(const std::string& name, const std::string
                          spec->points[k].y - spec->points[k - 1].y);
   }
   if (!(length <= config_.limits.max_track_length_m)) {
-    return api_error(
-        422, "out_of_range",
-        "the centerline is longer than " + std::to_string(config_.limits.max_track_length_m) + " m",
-        "points");
+    return api_error(422, "out_of_range",
+                     "the centerline is " + Json(std::round(length)).dump() +
+                         " m long, more than the daemon's max_track_length_m of " +
+                         Json(config_.limits.max_track_length_m).dump() + " m",
+                     "points");
   }
-  spec->name = name;
-  auto track = solver::Track::build(std::move(*spec));
+  auto track = io::build_read_track(std::move(*spec), reading);
   if (!track) return api_error(400, "invalid_track", track.error().message, track.error().field);
   std::lock_guard lock(mutex_);
   if (tracks_.count(name) != 0) {

@@ -46,8 +46,9 @@ class Registry {
   // Tracks.
   Json list_tracks() const;
   Expected<Json> get_track(const std::string& name) const;
+  // closed: the upload's ?closed=true|false (unset: the reader decides, docs/tracks.md).
   Expected<Json> upload_track(const std::string& name, const std::string& content_type,
-                              const std::string& body);
+                              const std::string& body, std::optional<bool> closed = {});
   // Races.
   Expected<Json> create_race(const Json& body, std::optional<std::string> fixed_id = {});
   Json list_races() const;

@@ -57,7 +57,14 @@ Json info_json(const Registry& registry) {
       {"models", models},
       {"planners", {"rapid", "reactive", "seibr"}},
       {"planner_defaults", io::planner_options_json(solver::PlannerOptions{})},
-      {"simulation_defaults", {{"max_steps", 600}, {"seed", 1}, {"grid_jitter", 0.0}}},
+      {"simulation_defaults",
+       {{"max_steps", nullptr},  // per race: default_max_steps (race_json.hpp)
+        {"max_steps_rule",
+         {{"speed_fraction", solver::kBudgetSpeedFraction},
+          {"min_steps", solver::kMinBudgetSteps},
+          {"max_steps", registry.config().limits.max_sim_steps}}},
+        {"seed", SimSettings{}.seed},
+        {"grid_jitter", SimSettings{}.grid_jitter}}},
       {"limits", limits_json(registry.config().limits)},
       {"workers", registry.workers()},
       {"token_required", !registry.config().token.empty()},
@@ -122,13 +129,24 @@ Router::Router(Registry* registry, Metrics* metrics, std::string web_root, std::
   add("GET", "/api/v1/tracks", false, "Built-in and uploaded tracks", "", "TrackList",
       [&reg](HttpRequest&) { return json_response(200, reg.list_tracks().dump()); });
   add("POST", "/api/v1/tracks", true,
-      "Upload a track (?name=NAME; body TUM racetrack CSV as text/csv, or our track JSON)",
+      "Upload a track (?name=NAME, optional &closed=true|false; body TUM racetrack CSV as "
+      "text/csv, or our track JSON)",
       "TrackUpload", "TrackCreated", [&reg](HttpRequest& req) {
         const auto it = req.query.find("name");
         if (it == req.query.end()) {
           return error_response(api_error(400, "missing_field", "?name=NAME is required", "name"));
         }
-        return from(reg.upload_track(it->second, req.content_type, req.body), 201);
+        std::optional<bool> closed;
+        if (const auto c = req.query.find("closed"); c != req.query.end()) {
+          if (c->second != "true" && c->second != "false") {
+            return error_response(api_error(400, "invalid_query",
+                                            "closed is true or false (unset: the reader decides "
+                                            "from the points' ends)",
+                                            "closed"));
+          }
+          closed = c->second == "true";
+        }
+        return from(reg.upload_track(it->second, req.content_type, req.body, closed), 201);
       });
   add("GET", "/api/v1/tracks/{name}", false, "A track: centerline, widths, start and finish", "",
       "Track", [&reg](HttpRequest& req) { return from(reg.get_track(req.params["name"])); });

@@ -10,7 +10,9 @@
 #include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <optional>
 #include <sstream>
+#include <thread>
 
 #include "rapid/client/client.hpp"
 #include "rapid/client/stream.hpp"
@@ -410,4 +412,53 @@ TEST_CASE("stream: plan exchange, errors, watch") {
   REQUIRE(!nowhere.ok());
   CHECK(nowhere.error().status == 404);
   CHECK(nowhere.error().code == "not_found");
+}
+
+TEST_CASE("closed circuits without a repeated first point: upload_track's closed, and a race") {
+  // tests/data/circuit_tenth.csv: F1TENTH's convention (382 m, points every 0.4 m, the first not
+  // repeated, half-widths 1.1 m).
+  rc::Client client(options());
+  const std::string csv = read_file(std::string(RAPID_TEST_DATA_DIR) + "/circuit_tenth.csv");
+  REQUIRE(!csv.empty());
+  auto up = client.upload_track("tenth_cpp", csv, "text/csv");
+  REQUIRE_MESSAGE(up.ok(), (up.ok() ? "" : up.error().message));
+  auto t = client.track("tenth_cpp");
+  REQUIRE(t.ok());
+  CHECK(t->summary.closed);
+  auto open = client.upload_track("tenth_cpp_open", csv, "text/csv", false);
+  REQUIRE(!open.ok());
+  CHECK(open.error().status == 400);
+  CHECK(open.error().code == "invalid_track");
+  CHECK(open.error().message.find("without it the file reads as closed") != std::string::npos);
+  auto forced = client.upload_track("tenth_cpp_closed", csv, "text/csv", true);
+  REQUIRE_MESSAGE(forced.ok(), (forced.ok() ? "" : forced.error().message));
+
+  // A race on it with the daemon's default step budget (more than the old 600) finishes.
+  rc::RaceDefinition def;
+  def.track = "tenth_cpp";
+  def.agents = {{.id = "ego", .model = "dubins", .planner = "rapid", .v_max = 2.5},
+                {.id = "opp", .model = "dubins", .planner = "reactive", .v_max = 2.5}};
+  auto id = client.create_race(def);
+  REQUIRE_MESSAGE(id.ok(), (id.ok() ? "" : id.error().message));
+  auto race = client.race(*id);
+  REQUIRE(race.ok());
+  REQUIRE(race->definition.simulation.max_steps.has_value());
+  CHECK(*race->definition.simulation.max_steps == 3067);  // docs/api.md's example
+  REQUIRE(client.simulate(*id, {.action = "start", .realtime = false}).ok());
+  std::optional<rc::SimulationState> state;
+  for (int k = 0; k < 6000; ++k) {  // 10 min at most
+    auto s = client.simulation(*id);
+    REQUIRE(s.ok());
+    if (s->state == "finished" || s->state == "stopped") {
+      state = *s;
+      break;
+    }
+    std::this_thread::sleep_for(100ms);
+  }
+  REQUIRE(state.has_value());
+  CHECK(state->state == "finished");
+  REQUIRE(state->result_json.has_value());
+  CHECK(state->result_json->find("\"stalled\":false") != std::string::npos);
+  CHECK(state->result_json->find("\"finished\":[true,true]") != std::string::npos);
+  CHECK(state->step > 600);
 }

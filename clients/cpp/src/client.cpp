@@ -199,11 +199,13 @@ Result<Track> Client::track(const std::string& name) {
 }
 
 Result<std::string> Client::upload_track(const std::string& name, const std::string& body,
-                                         const std::string& content_type) {
+                                         const std::string& content_type,
+                                         std::optional<bool> closed) {
+  std::string target = "/api/v1/tracks?name=" + segment(name);
+  if (closed) target += *closed ? "&closed=true" : "&closed=false";
   return impl_->call<std::string>(
-      "POST", "/api/v1/tracks?name=" + segment(name), body, 201,
-      [](const json& j) { return j.at("name").get<std::string>(); }, std::chrono::milliseconds{0},
-      content_type);
+      "POST", target, body, 201, [](const json& j) { return j.at("name").get<std::string>(); },
+      std::chrono::milliseconds{0}, content_type);
 }
 
 Result<std::string> Client::create_race(const RaceDefinition& definition) {

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,8 +44,11 @@ class Client {
   Result<std::vector<TrackSummary>> tracks();
   Result<Track> track(const std::string& name);
   // body: a TUM racetrack CSV (content_type "text/csv") or our track JSON ("application/json").
+  // closed: sends ?closed=true|false, forcing the track closed or open; unset, the daemon's
+  // reader decides (a CSV whose last point is a few spacings from its first is closed).
   Result<std::string> upload_track(const std::string& name, const std::string& body,
-                                   const std::string& content_type);
+                                   const std::string& content_type,
+                                   std::optional<bool> closed = std::nullopt);
 
   Result<std::string> create_race(const RaceDefinition& definition);  // the race id
   Result<std::vector<RaceSummary>> races();
