@@ -20,7 +20,7 @@ struct Limits {
   int max_track_points = 20000;
   // Centerline length (as a polyline through the points) of an uploaded track: building a
   // track costs time and memory in proportion to its spline knots (docs/tracks.md: a 7 km TUM
-  // circuit ~0.3 s, ~60 MB). 10 km admits every circuit of the TUM racetrack database (the
+  // circuit ~0.3 s, ~8 MB). 10 km admits every circuit of the TUM racetrack database (the
   // longest, Spa, is 7.0 km) with room to spare.
   double max_track_length_m = 10000.0;
   double state_margin_m = 5.0;  // how far outside the track's bounding box a state may be [m]

@@ -1,5 +1,6 @@
 #include "spline.hpp"
 
+#include <Eigen/Dense>
 #include <Eigen/Sparse>
 #include <algorithm>
 #include <cmath>
@@ -14,6 +15,152 @@ double falling(int j, int m) {
   return f;
 }
 
+// Banded Gaussian elimination with partial pivoting (LAPACK's gbsv without the library): the
+// n x n matrix has kl sub- and ku super-diagonals; row r is stored over columns
+// [r - kl, r + kl + ku] (room for the fill that row swaps bring). Solves for every column of rhs
+// in place. False if a pivot is zero or not finite.
+class BandSolver {
+ public:
+  BandSolver(int n, int kl, int ku) : n_(n), kl_(kl), ku_(ku), w_(2 * kl + ku + 1) {
+    a_.assign(static_cast<std::size_t>(n) * w_, 0.0);
+  }
+  double& at(int r, int c) { return a_[static_cast<std::size_t>(r) * w_ + (c - r + kl_)]; }
+
+  bool solve(Eigen::MatrixXd& rhs) {
+    const int span = kl_ + ku_;
+    for (int j = 0; j < n_; ++j) {
+      const int last = std::min(n_ - 1, j + kl_);
+      int p = j;
+      for (int i = j + 1; i <= last; ++i)
+        if (std::abs(at(i, j)) > std::abs(at(p, j))) p = i;
+      if (!(std::abs(at(p, j)) > 0) || !std::isfinite(at(p, j))) return false;
+      if (p != j) {
+        const int hi = std::min(n_ - 1, j + span);
+        for (int c = j; c <= hi; ++c) std::swap(at(j, c), at(p, c));
+        rhs.row(j).swap(rhs.row(p));
+      }
+      const int hi = std::min(n_ - 1, j + span);
+      for (int i = j + 1; i <= last; ++i) {
+        const double f = at(i, j) / at(j, j);
+        if (f == 0) continue;
+        at(i, j) = 0;
+        for (int c = j + 1; c <= hi; ++c) at(i, c) -= f * at(j, c);
+        rhs.row(i) -= f * rhs.row(j);
+      }
+    }
+    for (int j = n_ - 1; j >= 0; --j) {
+      const int hi = std::min(n_ - 1, j + span);
+      for (int c = j + 1; c <= hi; ++c) rhs.row(j) -= at(j, c) * rhs.row(c);
+      rhs.row(j) /= at(j, j);
+    }
+    return rhs.allFinite();
+  }
+
+ private:
+  int n_, kl_, ku_, w_;
+  std::vector<double> a_;
+};
+
+// The uniform B-spline of odd degree d = 2r - 1 on one segment: tau^p coefficient =
+// kBasis[p][i] / d! times coefficient c_{k - r + 1 + i} (i = 0..d) of segment k.
+constexpr double kBasis3[4][4] = {{1, 4, 1, 0}, {-3, 0, 3, 0}, {3, -6, 3, 0}, {-1, 3, -3, 1}};
+constexpr double kBasis5[6][6] = {{1, 26, 66, 26, 1, 0},    {-5, -50, 0, 50, 5, 0},
+                                  {10, 20, -60, 20, 10, 0}, {-10, 20, 0, -20, 10, 0},
+                                  {5, -20, 30, -20, 5, 0},  {-1, 5, -10, 10, -5, 1}};
+
+// Interpolation on uniform knots through B-spline coefficients: a banded system of half-width
+// r (the values at the knots: 1 4 1 / 6 for cubics, 1 26 66 26 1 / 120 for quintics, strictly
+// diagonally dominant), open ends with the derivatives 2..r zero, periodic ends wrapped by the
+// Sherman-Morrison-Woodbury formula around the band. O(m) time and memory, where the general
+// sparse LU below needs ~5 kB per segment. False if it cannot (the caller falls back).
+bool fit_uniform(int m, const Eigen::MatrixXd& values, int degree, bool periodic,
+                 std::vector<double>* coef) {
+  const int r = (degree + 1) / 2;  // 2 (cubic) or 3 (quintic)
+  const int np = degree + 1;
+  const double* basis = degree == 5 ? &kBasis5[0][0] : &kBasis3[0][0];
+  auto b = [&](int p, int i) { return basis[p * np + i]; };
+  const int dim = static_cast<int>(values.cols());
+  // Rows of the value stencil at a knot: tau = 0 of a segment, coefficients c_{j-r+1..j+r-1}.
+  std::vector<double> value_w(2 * r - 1);
+  for (int i = 0; i < 2 * r - 1; ++i) value_w[i] = b(0, i);
+  Eigen::MatrixXd c;  // B-spline coefficients, one row each
+  int first = 0;      // index of the coefficient of offset 0 for segment 0's c_{k-r+1}
+  if (periodic) {
+    if (m < 4 * r) return false;
+    const int half = r - 1;  // band half-width
+    BandSolver band(m, half, half);
+    struct Wrap {
+      int row, col;
+      double w;
+    };
+    std::vector<Wrap> wraps;
+    for (int j = 0; j < m; ++j) {
+      for (int o = -half; o <= half; ++o) {
+        const int col = j + o;
+        if (col >= 0 && col < m) {
+          band.at(j, col) = value_w[o + half];
+        } else {
+          wraps.push_back({j, (col + m) % m, value_w[o + half]});
+        }
+      }
+    }
+    std::vector<int> rows;
+    for (const Wrap& w : wraps)
+      if (std::find(rows.begin(), rows.end(), w.row) == rows.end()) rows.push_back(w.row);
+    const int nk = static_cast<int>(rows.size());
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, dim + nk);
+    rhs.leftCols(dim) = values * static_cast<double>(degree == 5 ? 120 : 6);
+    for (int k = 0; k < nk; ++k) rhs(rows[k], dim + k) = 1.0;
+    if (!band.solve(rhs)) return false;
+    // x = Z - Y (I + V^T Y)^-1 V^T Z, V^T's row k: the wrapped entries of rows[k].
+    Eigen::MatrixXd vz = Eigen::MatrixXd::Zero(nk, dim + nk);
+    for (const Wrap& w : wraps) {
+      const int k = static_cast<int>(std::find(rows.begin(), rows.end(), w.row) - rows.begin());
+      vz.row(k) += w.w * rhs.row(w.col);
+    }
+    Eigen::MatrixXd cap = Eigen::MatrixXd::Identity(nk, nk) + vz.rightCols(nk);
+    Eigen::FullPivLU<Eigen::MatrixXd> lu(cap);
+    if (!lu.isInvertible()) return false;
+    c = rhs.leftCols(dim) - rhs.rightCols(nk) * lu.solve(vz.leftCols(dim));
+  } else {
+    // Coefficients c_{-(r-1)} .. c_{m+r-1}: m + 2r - 1 unknowns; rows: r - 1 end conditions at
+    // t_0, the m + 1 values, r - 1 end conditions at t_m.
+    const int n = m + 2 * r - 1;
+    const int half = r - 1;
+    BandSolver band(n, 2 * half, 2 * half);
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, dim);
+    int row = 0;
+    auto end_rows = [&](int j) {  // derivatives 2..r at knot j: stencil b(d, .) on c_{j-r+1..}
+      for (int d = 2; d <= r; ++d, ++row)
+        for (int i = 0; i < 2 * r - 1; ++i) band.at(row, j + i) = b(d, i);
+    };
+    end_rows(0);
+    for (int j = 0; j <= m; ++j, ++row) {
+      for (int i = 0; i < 2 * r - 1; ++i) band.at(row, j + i) = value_w[i];
+      rhs.row(row) = values.row(j) * static_cast<double>(degree == 5 ? 120 : 6);
+    }
+    end_rows(m);
+    if (row != n || !band.solve(rhs)) return false;
+    c = rhs;
+  }
+  if (!c.allFinite()) return false;
+  const double scale = 1.0 / (degree == 5 ? 120 : 6);
+  coef->assign(static_cast<std::size_t>(m) * dim * np, 0.0);
+  for (int k = 0; k < m; ++k) {
+    for (int i = 0; i < dim; ++i) {
+      double* a = &(*coef)[(static_cast<std::size_t>(k) * dim + i) * np];
+      for (int q = 0; q < np; ++q) {
+        // Segment k's q-th coefficient is c_{k - r + 1 + q}: row k + q of c (open: shifted by the
+        // r - 1 coefficients before t_0; periodic: wrapped).
+        const int idx = periodic ? ((k - (r - 1) + q) % m + m) % m : k + q + first;
+        const double cq = c(idx, i);
+        for (int p = 0; p < np; ++p) a[p] += b(p, q) * cq * scale;
+      }
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 Spline Spline::fit(const std::vector<double>& knots, const Eigen::MatrixXd& values, int degree,
@@ -24,6 +171,21 @@ Spline Spline::fit(const std::vector<double>& knots, const Eigen::MatrixXd& valu
   if (values.rows() != (periodic ? m : m + 1) || values.cols() < 1) return sp;
   for (int k = 0; k < m; ++k)
     if (!(knots[k + 1] > knots[k])) return sp;
+  const double h0 = (knots.back() - knots.front()) / m;
+  bool uniform = true;
+  for (int k = 0; k < m; ++k)
+    if (std::abs(knots[k + 1] - knots[k] - h0) > 1e-9 * h0) uniform = false;
+  if (uniform && (degree == 3 || degree == 5) && m >= 16 &&
+      fit_uniform(m, values, degree, periodic, &sp.coef_)) {
+    sp.deg_ = degree;
+    sp.dim_ = static_cast<int>(values.cols());
+    sp.m_ = m;
+    sp.periodic_ = periodic;
+    sp.knots_ = knots;
+    sp.uniform_ = true;
+    sp.h_uniform_ = h0;
+    return sp;
+  }
 
   const int np = degree + 1;
   const int n = m * np;
@@ -86,10 +248,7 @@ Spline Spline::fit(const std::vector<double>& knots, const Eigen::MatrixXd& valu
   sp.m_ = m;
   sp.periodic_ = periodic;
   sp.knots_ = knots;
-  const double h0 = (knots.back() - knots.front()) / m;
-  sp.uniform_ = true;
-  for (int k = 0; k < m; ++k)
-    if (std::abs(knots[k + 1] - knots[k] - h0) > 1e-9 * h0) sp.uniform_ = false;
+  sp.uniform_ = uniform;
   sp.h_uniform_ = h0;
   return sp;
 }

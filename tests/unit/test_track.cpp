@@ -2,6 +2,7 @@
 // differences, seam unwrapping, curvature and overlap checks, validation errors.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
@@ -414,4 +415,62 @@ TEST_CASE("spline helper: interpolates and is C^4 across a periodic seam") {
   CHECK(a[0] == doctest::Approx(2.0 + 0.5 * 1.05 / 0.3));
   CHECK(a[2] == doctest::Approx(0.0).scale(1));
   CHECK(Spline::fit({0.0, 1.0, 1.0}, Eigen::MatrixXd::Zero(3, 1), 3, false).segments() == 0);
+}
+
+TEST_CASE("spline helper: the banded fit on uniform knots is the general fit, C^(d-1), ends held") {
+  // Uniform knots with 16 segments or more take the banded B-spline path; knots off uniform by
+  // 1e-9 relative take the general sparse LU. Both solve the same conditions.
+  using rapid::solver::detail::Spline;
+  const int m = 40;
+  for (int degree : {3, 5}) {
+    for (bool periodic : {true, false}) {
+      CAPTURE(degree);
+      CAPTURE(periodic);
+      std::vector<double> knots, bent;
+      for (int i = 0; i <= m; ++i) {
+        knots.push_back(0.25 * i);
+        bent.push_back(0.25 * i * (1 + (i % 2 ? 3e-9 : 0.0)));
+      }
+      Eigen::MatrixXd v(periodic ? m : m + 1, 2);
+      for (int i = 0; i < v.rows(); ++i) {
+        const double t = 2 * std::numbers::pi * i / m;
+        v(i, 0) = std::cos(t) + 0.3 * std::sin(3 * t);
+        v(i, 1) = i % 7 == 0 ? 1.0 : 0.0;  // kinks: every continuity condition matters
+      }
+      const Spline a = Spline::fit(knots, v, degree, periodic);
+      const Spline b = Spline::fit(bent, v, degree, periodic);
+      REQUIRE(a.segments() == m);
+      REQUIRE(b.segments() == m);
+      double ea[12], eb[12], lo[12], hi[12];
+      double worst = 0;
+      for (double t = 0; t <= knots.back(); t += 0.0371) {
+        a.eval(t, 0, ea);
+        b.eval(t, 0, eb);
+        worst = std::max({worst, std::abs(ea[0] - eb[0]), std::abs(ea[1] - eb[1])});
+      }
+      CHECK(worst < 1e-6);
+      for (int i = 0; i < v.rows(); ++i) {
+        a.eval(knots[i], 0, ea);
+        CHECK(ea[0] == doctest::Approx(v(i, 0)).scale(1).epsilon(1e-12));
+        CHECK(ea[1] == doctest::Approx(v(i, 1)).scale(1).epsilon(1e-12));
+      }
+      // Continuity of the derivatives 0..d-1 at interior knots (and the seam).
+      for (int i = 1; i <= m; ++i) {
+        if (i == m && !periodic) break;
+        a.eval(knots[i] - 1e-9, degree - 1, lo);
+        a.eval(i == m ? 1e-9 : knots[i] + 1e-9, degree - 1, hi);
+        for (int d = 0; d < 2 * degree; ++d)
+          CHECK(lo[d] == doctest::Approx(hi[d]).epsilon(1e-5).scale(10));
+      }
+      if (!periodic) {  // derivatives 2..(d+1)/2 vanish at both ends
+        for (double t : {0.0, knots.back()}) {
+          a.eval(t, (degree + 1) / 2, ea);
+          for (int d = 2; d <= (degree + 1) / 2; ++d) {
+            CHECK(std::abs(ea[2 * d]) < 1e-9);
+            CHECK(std::abs(ea[2 * d + 1]) < 1e-9);
+          }
+        }
+      }
+    }
+  }
 }

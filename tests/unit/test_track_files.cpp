@@ -162,7 +162,7 @@ TEST_CASE("TUM CSV: open defaults and overrides") {
   CHECK(t->start_s() == solver::kDefaultOpenStartOffset);
   CHECK(t->finish_s() == doctest::Approx(t->length()));
   CHECK(t->curvature_issues(0.15).empty());
-  CHECK(t->position(0).isApprox(Eigen::Vector2d(0, 0), 1e-9));
+  CHECK(t->position(0).norm() < 1e-9);  // the first point (isApprox to zero is exact equality)
 
   io::TrackFileOptions o;
   o.start_s = 5.0;

@@ -52,7 +52,8 @@ inline double unit_draw(std::mt19937_64& rng) {
 // Default step budget of a race (SimOptions::max_steps unset): the steps to drive from the
 // rearmost agent's start to the finish line at kBudgetSpeedFraction of the slowest agent's v_max,
 // never fewer than kMinBudgetSteps (the old fixed budget: short tracks keep it). Races on the
-// test circuits average 0.7-0.9 of v_max (docs/tracks.md); half leaves room for a slow race.
+// test circuits average about v_max along the centerline (docs/tracks.md, "Real circuits": they
+// cut corners); half leaves a factor of two for a slow race.
 inline constexpr double kBudgetSpeedFraction = 0.5;
 inline constexpr int kMinBudgetSteps = 600;
 // The rule above for agents starting from `initial_states` (race order); progress at the start
