@@ -84,7 +84,6 @@ bool fit_uniform(int m, const Eigen::MatrixXd& values, int degree, bool periodic
   std::vector<double> value_w(2 * r - 1);
   for (int i = 0; i < 2 * r - 1; ++i) value_w[i] = b(0, i);
   Eigen::MatrixXd c;  // B-spline coefficients, one row each
-  int first = 0;      // index of the coefficient of offset 0 for segment 0's c_{k-r+1}
   if (periodic) {
     if (m < 4 * r) return false;
     const int half = r - 1;  // band half-width
@@ -152,7 +151,7 @@ bool fit_uniform(int m, const Eigen::MatrixXd& values, int degree, bool periodic
       for (int q = 0; q < np; ++q) {
         // Segment k's q-th coefficient is c_{k - r + 1 + q}: row k + q of c (open: shifted by the
         // r - 1 coefficients before t_0; periodic: wrapped).
-        const int idx = periodic ? ((k - (r - 1) + q) % m + m) % m : k + q + first;
+        const int idx = periodic ? ((k - (r - 1) + q) % m + m) % m : k + q;
         const double cq = c(idx, i);
         for (int p = 0; p < np; ++p) a[p] += b(p, q) * cq * scale;
       }
