@@ -259,7 +259,8 @@ TEST_CASE("judge: an observer sees every solve and changes no plan") {
     agents[i].planner = kinds[i];
   }
   sv::SimOptions so;
-  so.max_steps = 12;
+  const int steps = 12;
+  so.max_steps = steps;
   so.grid.gap = 0.8;
   auto run = [&](bool observed, std::vector<std::shared_ptr<CountingObserver>>* seen) {
     auto factory = [&](sv::PlannerKind kind, const sv::RaceSetup& setup,
@@ -291,9 +292,9 @@ TEST_CASE("judge: an observer sees every solve and changes no plan") {
   REQUIRE(seen.size() == 3);
   // RAPID: at least one joint solve and two certificate best responses per step; SE-IBR: one
   // best response per member and round; reactive: one solve per step (or two, with a retry).
-  CHECK(seen[0]->count >= 3 * so.max_steps);
-  CHECK(seen[0]->best_responses >= 2 * so.max_steps);
-  CHECK(seen[1]->count >= 2 * so.max_steps);
+  CHECK(seen[0]->count >= 3 * steps);
+  CHECK(seen[0]->best_responses >= 2 * steps);
+  CHECK(seen[1]->count >= 2 * steps);
   CHECK(seen[1]->later_rounds > 0);
-  CHECK(seen[2]->count >= so.max_steps);
+  CHECK(seen[2]->count >= steps);
 }
