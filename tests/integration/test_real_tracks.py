@@ -11,7 +11,7 @@ import os
 import unittest
 from typing import Any, Dict, List, Tuple
 
-from harness import REPO, Daemon, DaemonTestCase, curl
+from harness import REPO, Daemon, DaemonTestCase, RapidError, curl
 
 DATA = os.path.join(REPO, "tests", "data")
 TENTH = os.path.join(DATA, "circuit_tenth.csv")   # 382 m, points every 0.4 m, half-widths 1.1 m
@@ -111,6 +111,23 @@ class RealTracksTest(DaemonTestCase):
                              json.dumps(spec))
         self.assertEqual(code, 400, text)
         self.assertIn('set "closed": true', json.loads(text)["error"]["message"])
+
+    def test_python_client_closed_argument(self):
+        # The installed client's upload_track / upload_track_file send ?closed= only when asked.
+        head, pts = csv_lines(TENTH)
+        short = csv_text(head, pts[:-4])
+        with self.assertRaises(RapidError) as refused:
+            self.client.upload_track("py_short", short)
+        self.assertEqual(refused.exception.status, 400)
+        self.assertIn("?closed=true", str(refused.exception))
+        self.assertEqual(self.client.upload_track("py_short", short, closed=True),
+                         {"name": "py_short"})
+        self.assertTrue(self.client.track("py_short")["closed"])
+        with self.assertRaises(RapidError) as forced_open:
+            self.client.upload_track_file(TENTH, name="py_open", closed=False)
+        self.assertIn("forced open by the closed option", str(forced_open.exception))
+        self.client.upload_track_file(TENTH, name="py_auto")
+        self.assertTrue(self.client.track("py_auto")["closed"])
 
     def test_race_on_the_tenth_circuit_finishes(self):
         code, body = curl(self.daemon, "POST", "/api/v1/tracks?name=tenth_race", data_file=TENTH,

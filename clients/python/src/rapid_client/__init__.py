@@ -249,10 +249,13 @@ class RapidClient:
         return self.request("GET", "/api/v1/tracks/" + urllib.parse.quote(name, safe=""))
 
     def upload_track(self, name: str, data: Union[str, bytes, Mapping[str, Any]],
-                     format: Optional[str] = None) -> JsonDict:
-        """``POST /api/v1/tracks?name=NAME``. ``data``: a dict (our track JSON, docs/tracks.md)
-        or the text of a TUM CSV / track JSON file; ``format`` ``"csv"`` or ``"json"`` (default:
-        JSON for a dict or text starting with ``{``, else CSV). Returns ``{"name": NAME}``."""
+                     format: Optional[str] = None, closed: Optional[bool] = None) -> JsonDict:
+        """``POST /api/v1/tracks?name=NAME[&closed=true|false]``. ``data``: a dict (our track
+        JSON, docs/tracks.md) or the text of a TUM CSV / track JSON file; ``format`` ``"csv"`` or
+        ``"json"`` (default: JSON for a dict or text starting with ``{``, else CSV). ``closed``
+        forces the track closed (``True``) or open (``False``); ``None`` lets the daemon decide
+        (a CSV whose last point lies a few spacings before its first is closed, docs/tracks.md).
+        Returns ``{"name": NAME}``."""
         if isinstance(data, Mapping):
             body: Union[str, bytes] = json.dumps(data, allow_nan=False)
             format = format or "json"
@@ -262,17 +265,23 @@ class RapidClient:
                 head = body.lstrip()[:1]
                 format = "json" if head in ("{", b"{") else "csv"
         content_type = {"csv": "text/csv", "json": "application/json"}.get(format, format)
-        return self.request("POST", "/api/v1/tracks", body, query={"name": name},
+        query: Dict[str, Any] = {"name": name}
+        if closed is not None:
+            query["closed"] = "true" if closed else "false"
+        return self.request("POST", "/api/v1/tracks", body, query=query,
                             content_type=content_type)
 
-    def upload_track_file(self, path: str, name: Optional[str] = None) -> JsonDict:
-        """Uploads a ``.csv`` or ``.json`` track file; ``name`` defaults to the file's stem."""
+    def upload_track_file(self, path: str, name: Optional[str] = None,
+                          closed: Optional[bool] = None) -> JsonDict:
+        """Uploads a ``.csv`` or ``.json`` track file; ``name`` defaults to the file's stem;
+        ``closed`` as for :meth:`upload_track`."""
         import os
 
         stem, ext = os.path.splitext(os.path.basename(path))
         with open(path, "rb") as f:
             data = f.read()
-        return self.upload_track(name or stem, data, "json" if ext.lower() == ".json" else "csv")
+        return self.upload_track(name or stem, data, "json" if ext.lower() == ".json" else "csv",
+                                 closed)
 
     # -- races ----------------------------------------------------------------------------------
 
