@@ -41,7 +41,23 @@ def metric(daemon: Daemon, name: str) -> float:
 
 
 class LingerAssertions(unittest.TestCase):
+    """A daemon per class, started with the class's `config` (no Python client: the requests
+    here are urllib's, http.client's and curl's own)."""
     daemon: Daemon
+    config: Dict[str, Any] = {}
+
+    @classmethod
+    def setUpClass(cls) -> None:
+        cls.daemon = Daemon(config=cls.config)
+        try:
+            cls.daemon.start()
+        except BaseException:
+            cls.daemon.close()
+            raise
+
+    @classmethod
+    def tearDownClass(cls) -> None:
+        cls.daemon.close()
 
     def assertUrllibError(self, req: urllib.request.Request, status: int, code: str,
                           timeout: float = 120) -> Dict[str, Any]:
@@ -75,19 +91,8 @@ class LingerAssertions(unittest.TestCase):
 
 
 class LingeringCloseTest(LingerAssertions):
-    @classmethod
-    def setUpClass(cls) -> None:
-        cls.daemon = Daemon(config={"limits": {"request_timeout_ms": int(REQUEST_TIMEOUT_S * 1000),
-                                              "linger_ms": LINGER_MS}})
-        try:
-            cls.daemon.start()
-        except BaseException:
-            cls.daemon.close()
-            raise
-
-    @classmethod
-    def tearDownClass(cls) -> None:
-        cls.daemon.close()
+    config = {"limits": {"request_timeout_ms": int(REQUEST_TIMEOUT_S * 1000),
+                         "linger_ms": LINGER_MS}}
 
     def setUp(self) -> None:
         with urllib.request.urlopen(self.daemon.url + "/api/v1/info", timeout=30) as resp:
@@ -187,19 +192,7 @@ class LingerByteBoundTest(LingerAssertions):
     """limits.linger_bytes ends the reading of a client that sends without end (here 1 MiB, and a
     time bound far away): the daemon closes, and the client's sending fails soon after."""
 
-    @classmethod
-    def setUpClass(cls) -> None:
-        cls.daemon = Daemon(config={"limits": {"linger_bytes": MIB,
-                                              "linger_ms": int(600000 * TIMEOUT_SCALE)}})
-        try:
-            cls.daemon.start()
-        except BaseException:
-            cls.daemon.close()
-            raise
-
-    @classmethod
-    def tearDownClass(cls) -> None:
-        cls.daemon.close()
+    config = {"limits": {"linger_bytes": MIB, "linger_ms": int(600000 * TIMEOUT_SCALE)}}
 
     def test_linger_ends_by_bytes(self):
         sent = 0

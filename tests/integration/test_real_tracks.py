@@ -133,16 +133,9 @@ class RealTracksTest(DaemonTestCase):
         code, body = curl(self.daemon, "POST", "/api/v1/tracks?name=tenth_race", data_file=TENTH,
                           content_type="text/csv")[:2]
         self.assertEqual(code, 201, body)
-        race_id = self.client.create_race(track="tenth_race", agents=agents(2.5))
-        self.client.start(race_id, realtime=False)
-        sim = self.client.wait_simulation(race_id, timeout=600)
-        self.assertEqual(sim["state"], "finished")
-        result = sim["result"]
-        self.assertFalse(result["stalled"])
-        self.assertEqual(result["finished"], [True, True])
+        result = self.race_to_the_finish("tenth_race", 2.5)
         self.assertGreater(result["steps"], 600)  # the old fixed budget would have stalled it
         self.assertLess(result["steps"], result["max_steps"])
-        self.assertEqual(result["collisions"], 0)
 
     def test_race_on_a_full_size_stretch_finishes(self):
         # 400 m of the full-size circuit through its 20 m hairpin, as an open TUM file, at 8 m/s
@@ -152,7 +145,12 @@ class RealTracksTest(DaemonTestCase):
         self.assertEqual(code, 201, body)
         doc = self.client.track("full_stretch")
         self.assertFalse(doc["closed"])
-        race_id = self.client.create_race(track="full_stretch", agents=agents(8.0))
+        self.race_to_the_finish("full_stretch", 8.0)
+
+    def race_to_the_finish(self, track: str, v_max: float) -> Dict[str, Any]:
+        """A two-agent race on `track` simulated with the default step budget: both finish,
+        nothing stalls, no collision. Its result."""
+        race_id = self.client.create_race(track=track, agents=agents(v_max))
         self.client.start(race_id, realtime=False)
         sim = self.client.wait_simulation(race_id, timeout=600)
         self.assertEqual(sim["state"], "finished")
@@ -160,6 +158,7 @@ class RealTracksTest(DaemonTestCase):
         self.assertFalse(result["stalled"])
         self.assertEqual(result["finished"], [True, True])
         self.assertEqual(result["collisions"], 0)
+        return result
 
 
 class RealTracksPersistenceTest(unittest.TestCase):
