@@ -35,6 +35,7 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 
 add_subdirectory(solver)
+add_subdirectory(sim)
 add_subdirectory(solver/io)
 add_subdirectory(server/store)
 add_subdirectory(server)

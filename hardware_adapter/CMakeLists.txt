@@ -1,5 +1,6 @@
 # The hardware adapter (docs/api.md's client side): mocap in, plans from the daemon through
-# rapid::client, waypoints out. Nothing of solver/ or server/.
+# rapid::client, waypoints out; the `sim` source and sink on sim/'s plant (rapid::sim_plant, which
+# links no solver). Nothing of solver/ or server/.
 find_package(spdlog REQUIRED)
 
 add_library(rapid_adapter_lib STATIC
@@ -14,7 +15,7 @@ add_library(rapid_adapter_lib STATIC
 )
 add_library(rapid::adapter ALIAS rapid_adapter_lib)
 target_include_directories(rapid_adapter_lib PUBLIC include)
-target_link_libraries(rapid_adapter_lib PUBLIC rapid::client spdlog::spdlog
+target_link_libraries(rapid_adapter_lib PUBLIC rapid::client rapid::sim_plant spdlog::spdlog
                                         PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(rapid_adapter_lib PRIVATE -Wall -Wextra -Wno-unused-parameter)
 

@@ -1,9 +1,9 @@
-# rapid_solver: the pure numeric core. Links Eigen and Ipopt only: no JSON, HTTP, logging or files.
+# rapid_solver: the pure numeric core (planning only: the simulator and tournaments are in sim/).
+# Links Eigen and Ipopt only: no JSON, HTTP, logging or files.
 add_library(rapid_solver
   src/error.cpp
   src/spline.cpp
   src/track.cpp
-  src/builtin_tracks.cpp
   src/dynamics.cpp
   src/agent.cpp
   src/options.cpp
@@ -17,9 +17,6 @@ add_library(rapid_solver
   src/seibr_planner.cpp
   src/certificate.cpp
   src/planner.cpp
-  src/simulator.cpp
-  src/stats.cpp
-  src/tournament.cpp
 )
 add_library(rapid::solver ALIAS rapid_solver)
 target_include_directories(rapid_solver PUBLIC include PRIVATE src)

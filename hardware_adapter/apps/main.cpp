@@ -63,12 +63,12 @@ int run(const ra::AdapterConfig& config) {
   spdlog::info("race {} on {} ({})", setup->race_id, setup->track.summary.name,
                setup->created ? "created" : "attached");
 
-  std::unique_ptr<ra::SimWorld> world;
+  std::unique_ptr<rapid::sim::Plant> world;
   std::unique_ptr<ra::MocapSource> source;
   std::unique_ptr<ra::WaypointSink> sink, ros_sink;
   std::unique_ptr<ra::KeepaliveSink> keepalive;  // around the crazyswarm-ros sink
   if (config.source == "sim" || config.sink == "sim") {
-    world = std::make_unique<ra::SimWorld>(config.sim);
+    world = std::make_unique<rapid::sim::Plant>(config.sim);
     ra::place_sim_drones(world.get(), config, setup->track);
   }
   if (config.source == "sim") {

@@ -92,7 +92,7 @@ inline AdapterConfig one_drone_config() {
 struct Harness {
   AdapterConfig config;
   client::Track track;
-  SimWorld world;
+  sim::Plant world;
   SimSource source;
   SimSink sink;
   ControlLoop loop;

@@ -1,9 +1,11 @@
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 #include <cmath>
 #include <numbers>
 
-namespace rapid::solver {
+namespace rapid::sim {
+
+using namespace rapid::solver;  // the planning types the harness drives
 namespace {
 
 // Draws a centerline from straights and circular arcs, one point every ~kStep metres.
@@ -108,4 +110,4 @@ Result<Track> builtin_track(const std::string& name) {
   return Track::build(std::move(spec));
 }
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

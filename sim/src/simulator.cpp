@@ -1,4 +1,4 @@
-#include "rapid/solver/simulator.hpp"
+#include "rapid/sim/simulator.hpp"
 
 #include <algorithm>
 #include <cassert>
@@ -8,7 +8,9 @@
 #include <numeric>
 #include <random>
 
-namespace rapid::solver {
+namespace rapid::sim {
+
+using namespace rapid::solver;  // the planning types the harness drives
 
 namespace {
 
@@ -441,4 +443,4 @@ SimResult Simulator::run() {
   return session_.take_result();
 }
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

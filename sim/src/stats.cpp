@@ -1,9 +1,9 @@
-#include "rapid/solver/stats.hpp"
+#include "rapid/sim/stats.hpp"
 
 #include <algorithm>
 #include <cmath>
 
-namespace rapid::solver {
+namespace rapid::sim {
 
 namespace {
 // Linear interpolation between order statistics at rank q * (n - 1) (numpy's default).
@@ -36,4 +36,4 @@ Summary summarize(std::vector<double> samples) {
   return out;
 }
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

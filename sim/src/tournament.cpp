@@ -1,4 +1,4 @@
-#include "rapid/solver/tournament.hpp"
+#include "rapid/sim/tournament.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -6,7 +6,9 @@
 #include <string>
 #include <utility>
 
-namespace rapid::solver {
+namespace rapid::sim {
+
+using namespace rapid::solver;  // the planning types the harness drives
 
 namespace {
 
@@ -377,4 +379,4 @@ Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
   return summarize_tournament(options, std::move(races).value());
 }
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "rapid/sim/plant.hpp"
+
 namespace rapid::adapter {
 
 struct AgentConfig {
@@ -31,15 +33,6 @@ struct SafetyConfig {
   double max_step_m = 0.3;         // per period, between consecutive waypoints
   double z_min = 0.2, z_max = 1.5;
   double max_duration_s = 120;  // then land everyone
-};
-
-struct SimSourceConfig {
-  double lag_tau_s = 0.15;  // first-order lag of the simulated drones toward their waypoint
-  double noise_std_m = 0.002;
-  double dropout = 0.0;    // probability a pose is not delivered
-  double latency_s = 0.0;  // poses describe the drone this long ago (and are stamped so)
-  double rate_hz = 100;
-  unsigned seed = 1;
 };
 
 struct AdapterConfig {
@@ -72,7 +65,7 @@ struct AdapterConfig {
   std::string sink = "sim";           // sim | crazyswarm-ros
   std::string world_frame = "world";  // ros-tf: the mocap world frame of /tf
   std::string replay_path;            // for source "replay": CSV t,frame,x,y,z,yaw
-  SimSourceConfig sim;
+  sim::PlantConfig sim;               // the `sim` source and sink's plant
   // Start positions [x, y] of the simulated drones (track frame, in agents order); empty: a
   // staggered grid behind the start line. Observed agents' simulated drones hover there.
   std::vector<std::vector<double>> sim_start;

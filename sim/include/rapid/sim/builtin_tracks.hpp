@@ -10,14 +10,14 @@
 #include "rapid/solver/error.hpp"
 #include "rapid/solver/track.hpp"
 
-namespace rapid::solver {
+namespace rapid::sim {
 
 std::vector<std::string> builtin_track_names();
 
 // The spec of a built-in track; empty points if the name is unknown.
-TrackSpec builtin_track_spec(const std::string& name);
+solver::TrackSpec builtin_track_spec(const std::string& name);
 
 // Error (code invalid_argument, field "track") for unknown names.
-Result<Track> builtin_track(const std::string& name);
+solver::Result<solver::Track> builtin_track(const std::string& name);
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

@@ -14,10 +14,10 @@
 #include <utility>
 #include <vector>
 
+#include "rapid/sim/stats.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/stats.hpp"
 
-namespace rapid::solver {
+namespace rapid::sim {
 
 // Starting grid: agent 0 furthest ahead. Agent k stands k * gap metres of arc length behind
 // `front_s` (default: 0.5 m behind the start line), at lateral offset +lateral (k even) or
@@ -40,7 +40,7 @@ inline constexpr double kGridAltitude = 0.5;
 
 // A starting state at position p with the given heading: Dubins at `speed`, quadrotor at rest at
 // kGridAltitude, level.
-Eigen::VectorXd start_state(ModelKind model, const Eigen::Vector2d& p, double heading,
+Eigen::VectorXd start_state(solver::ModelKind model, const Eigen::Vector2d& p, double heading,
                             double speed);
 
 // A double in [0, 1) from the top 53 bits of one draw: the same on every standard library
@@ -58,7 +58,7 @@ inline constexpr double kBudgetSpeedFraction = 0.5;
 inline constexpr int kMinBudgetSteps = 600;
 // The rule above for agents starting from `initial_states` (race order); progress at the start
 // as the simulator measures it (closed tracks: unwrapped near the start line).
-int default_max_steps(const Track& track, const std::vector<AgentSpec>& agents,
+int default_max_steps(const solver::Track& track, const std::vector<solver::AgentSpec>& agents,
                       const std::vector<Eigen::VectorXd>& initial_states, double dt);
 
 struct SimOptions {
@@ -83,7 +83,7 @@ struct SimStep {
   std::vector<std::string> plan_status;  // per agent ("" if it did not plan, "error"
                                          // if plan() returned an Error)
   std::vector<int> iterations;           // per agent, PlanResult::iterations (-1: none)
-  std::vector<std::optional<Trajectory>>
+  std::vector<std::optional<solver::Trajectory>>
       ego_plans;  // each agent's own planned trajectory (if recorded)
 };
 
@@ -124,13 +124,13 @@ struct SimResult {
 };
 
 struct SimAgent {
-  AgentSpec spec;
-  PlannerKind planner = PlannerKind::rapid;
+  solver::AgentSpec spec;
+  solver::PlannerKind planner = solver::PlannerKind::rapid;
 };
 
 // Makes the planner of one ego agent (make_planner in production; tests inject fakes).
-using PlannerFactory =
-    std::function<Result<std::unique_ptr<Planner>>(PlannerKind, const RaceSetup&, int ego)>;
+using PlannerFactory = std::function<solver::Result<std::unique_ptr<solver::Planner>>(
+    solver::PlannerKind, const solver::RaceSetup&, int ego)>;
 
 // What one step of a live race did, for watchers: the snapshot the agents planned from, what each
 // applied and planned, and what the simulator saw in the snapshot that came out of it. A step goes
@@ -146,7 +146,7 @@ struct SimStepReport {
   // responses; reactive MPC: only j == i), nullopt where it planned none. n entries if plan()
   // returned a result (even one the simulator could not use and braked instead), empty if agent i
   // did not plan (finished) or plan() returned an Error.
-  std::vector<std::vector<std::optional<Trajectory>>> plans;
+  std::vector<std::vector<std::optional<solver::Trajectory>>> plans;
   std::vector<double> alpha;  // per agent, PlanResult::alpha (NaN: no result)
   // Per agent, to_string(PlanResult::reason) ("none", "iteration_limit", ...; "": no result).
   std::vector<std::string> fallback_reason;
@@ -157,7 +157,7 @@ struct SimStepReport {
   std::vector<Eigen::VectorXd> next_states;
   // Unwrapped s [m], lap floor((s - start_s) / length) on closed tracks (-1 behind the start line
   // before the first crossing; 0 on open tracks), lateral offset e [m]: as PlanResult::progress.
-  std::vector<Progress> next_progress;
+  std::vector<solver::Progress> next_progress;
   // Per agent: counted in AgentReport::offtrack_steps for this snapshot (racing into it and its
   // centre beyond a half-width minus its radius); false for agents that had already finished.
   std::vector<bool> offtrack;
@@ -174,9 +174,10 @@ class SimSession {
   // Validates the options, the agents and the initial states; the first Error found is returned
   // (field names as in validate(): "agents[1].v_max", "initial_states", ...). Planners are made
   // with `factory` (tests inject fakes), each agent its own ego.
-  static Result<SimSession> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
-                                   PlannerOptions options, SimOptions sim,
-                                   PlannerFactory factory = make_planner);
+  static solver::Result<SimSession> create(std::shared_ptr<const solver::Track> track,
+                                           std::vector<SimAgent> agents,
+                                           solver::PlannerOptions options, SimOptions sim,
+                                           PlannerFactory factory = solver::make_planner);
 
   // Nobody is racing any more, or steps() == max_steps (the race stalled).
   bool done() const;
@@ -186,7 +187,7 @@ class SimSession {
 
   // Every racing agent plans from the current snapshot, its first control is applied, time
   // advances dt. An Error (out_of_range, field "step") only if called when done().
-  Result<SimStepReport> step();
+  solver::Result<SimStepReport> step();
   // Back to the initial states and step 0; planners reset (the next solves are cold). The same
   // inputs then give the same steps again (up to solve times).
   void reset();
@@ -196,9 +197,9 @@ class SimSession {
   // log.
   SimResult result() const;
 
-  const Track& track() const { return *track_; }
+  const solver::Track& track() const { return *track_; }
   const std::vector<SimAgent>& agents() const { return agents_; }
-  const PlannerOptions& options() const { return options_; }
+  const solver::PlannerOptions& options() const { return options_; }
   const SimOptions& sim_options() const { return sim_; }
   const std::vector<Eigen::VectorXd>& initial_states() const { return initial_; }
 
@@ -211,19 +212,19 @@ class SimSession {
   void finish(SimResult& result) const;  // partial_'s counters -> the summary
   SimResult take_result();  // result() with the log moved out: reset() before stepping again
 
-  std::shared_ptr<const Track> track_;
+  std::shared_ptr<const solver::Track> track_;
   std::vector<SimAgent> agents_;
-  PlannerOptions options_;
+  solver::PlannerOptions options_;
   SimOptions sim_;
-  std::vector<std::shared_ptr<const Dynamics>> models_;
-  std::vector<std::unique_ptr<Planner>> planners_;
+  std::vector<std::shared_ptr<const solver::Dynamics>> models_;
+  std::vector<std::unique_ptr<solver::Planner>> planners_;
   std::vector<Eigen::VectorXd> initial_;
 
   // The race so far.
   int steps_ = 0;
   std::vector<Eigen::VectorXd> states_;
   std::vector<double> progress_;  // unwrapped s
-  std::vector<TrackFrame> frames_;
+  std::vector<solver::TrackFrame> frames_;
   std::vector<bool> racing_;
   SimResult partial_;  // counters, events and log entries of the steps taken (no summary yet)
 };
@@ -232,21 +233,24 @@ class SimSession {
 class Simulator {
  public:
   // Planners are made from `setup` with make_planner for each agent (each its own ego).
-  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
-                                  PlannerOptions options, SimOptions sim) {
+  static solver::Result<Simulator> create(std::shared_ptr<const solver::Track> track,
+                                          std::vector<SimAgent> agents,
+                                          solver::PlannerOptions options, SimOptions sim) {
     return create(std::move(track), std::move(agents), std::move(options), std::move(sim),
-                  make_planner);
+                  solver::make_planner);
   }
   // Same with another planner factory; errors as SimSession::create.
-  static Result<Simulator> create(std::shared_ptr<const Track> track, std::vector<SimAgent> agents,
-                                  PlannerOptions options, SimOptions sim, PlannerFactory factory);
+  static solver::Result<Simulator> create(std::shared_ptr<const solver::Track> track,
+                                          std::vector<SimAgent> agents,
+                                          solver::PlannerOptions options, SimOptions sim,
+                                          PlannerFactory factory);
   // Runs one race from the initial states. The planners are reset first, so run() can be called
   // again and gives the same result (up to solve times).
   SimResult run();
 
-  const Track& track() const { return session_.track(); }
+  const solver::Track& track() const { return session_.track(); }
   const std::vector<SimAgent>& agents() const { return session_.agents(); }
-  const PlannerOptions& options() const { return session_.options(); }
+  const solver::PlannerOptions& options() const { return session_.options(); }
   const SimOptions& sim_options() const { return session_.sim_options(); }
   const std::vector<Eigen::VectorXd>& initial_states() const { return session_.initial_states(); }
 
@@ -256,7 +260,8 @@ class Simulator {
 };
 
 // The grid's initial states for the given agents (deterministic for grid.jitter and seed).
-std::vector<Eigen::VectorXd> grid_states(const Track& track, const std::vector<AgentSpec>& agents,
+std::vector<Eigen::VectorXd> grid_states(const solver::Track& track,
+                                         const std::vector<solver::AgentSpec>& agents,
                                          const GridOptions& grid, std::uint64_t seed);
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

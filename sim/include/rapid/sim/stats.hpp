@@ -2,7 +2,7 @@
 // Summary statistics of samples (solve times).
 #include <vector>
 
-namespace rapid::solver {
+namespace rapid::sim {
 
 struct Summary {
   int count = 0;
@@ -12,4 +12,4 @@ struct Summary {
 // Population std; percentiles by linear interpolation between order statistics. Empty -> zeros.
 Summary summarize(std::vector<double> samples);
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim

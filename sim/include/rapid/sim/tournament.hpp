@@ -42,15 +42,15 @@
 #include <random>
 #include <vector>
 
+#include "rapid/sim/simulator.hpp"
+#include "rapid/sim/stats.hpp"
 #include "rapid/solver/agent.hpp"
 #include "rapid/solver/error.hpp"
 #include "rapid/solver/options.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/simulator.hpp"
-#include "rapid/solver/stats.hpp"
 #include "rapid/solver/track.hpp"
 
-namespace rapid::solver {
+namespace rapid::sim {
 
 // Open tracks: no slot closer than this to the first centerline point [m].
 inline constexpr double kOpenTrackRoom = 0.2;
@@ -69,26 +69,26 @@ struct StartSampling {
 };
 
 struct TournamentOptions {
-  PlannerKind ego = PlannerKind::rapid;
-  PlannerKind opponent = PlannerKind::reactive;
-  ModelKind model = ModelKind::dubins;
+  solver::PlannerKind ego = solver::PlannerKind::rapid;
+  solver::PlannerKind opponent = solver::PlannerKind::reactive;
+  solver::ModelKind model = solver::ModelKind::dubins;
   int agents = 2;  // 2 (Tables I, III) or 3 (Table IV)
   int starts = 50;
   std::uint64_t seed = 7;
   // Speed bound by starting position (front first), one per agent. Empty: default_speeds().
   std::vector<double> v_max_by_position;
-  PlannerOptions planner;        // deadline_ms is ignored (0: iteration caps only)
-  std::optional<int> max_steps;  // per race; unset: default_max_steps() of each race
+  solver::PlannerOptions planner;  // deadline_ms is ignored (0: iteration caps only)
+  std::optional<int> max_steps;    // per race; unset: default_max_steps() of each race
   StartSampling sampling;
 };
 
 // The paper's speed bounds by starting position: two agents 2.4 / 2.5 (Dubins, Table I) or
 // 1.5 / 1.8 (quadrotor, Table III); three agents 1.5 / 1.65 / 1.8 (Table IV), any model.
-std::vector<double> default_speeds(ModelKind model, int agents);
+std::vector<double> default_speeds(solver::ModelKind model, int agents);
 
 // Every field error at once (field names as the struct's: "starts", "v_max_by_position", ...;
 // planner options unprefixed, as PlannerOptions::validate names them).
-std::vector<Error> validate(const TournamentOptions& options);
+std::vector<solver::Error> validate(const TournamentOptions& options);
 
 // Seed of race k's generator: splitmix64 of seed and k, so neighbouring seeds and races are
 // unrelated streams.
@@ -98,9 +98,11 @@ std::uint64_t race_seed(std::uint64_t seed, int race);
 int ego_slot(int race, int agents);
 
 // Initial states of one race (race order, slot 0 in front), drawn from `rng` as described above.
-Result<std::vector<Eigen::VectorXd>> sample_starts(const Track& track, ModelKind model, int agents,
-                                                   double radius, const StartSampling& sampling,
-                                                   std::mt19937_64& rng);
+solver::Result<std::vector<Eigen::VectorXd>> sample_starts(const solver::Track& track,
+                                                           solver::ModelKind model, int agents,
+                                                           double radius,
+                                                           const StartSampling& sampling,
+                                                           std::mt19937_64& rng);
 
 // Blame rule: which of a, b caused the collision (a or b), nullopt when shared. Positions before
 // (step - 1) and at the event, planar.
@@ -122,7 +124,7 @@ struct RaceRecord {
   int race = 0;
   std::uint64_t seed = 0;  // race_seed(seed, race)
   int ego = 0;             // the ego's race index = its starting slot (0: in front)
-  std::vector<PlannerKind> planners;
+  std::vector<solver::PlannerKind> planners;
   std::vector<double> v_max;
   std::vector<Eigen::VectorXd> initial_states;
   std::vector<double> initial_s;  // arc length of each start [m]
@@ -169,14 +171,15 @@ using TournamentProgress = std::function<void(int done, int total)>;
 // Runs the given races (indices in [0, starts) or beyond; records in the order given). Errors:
 // invalid options, a planner make_planner cannot build, a track without room for the starts; the
 // first one stops the run. A failed solve inside a race is data (fallbacks), not an Error.
-Result<std::vector<RaceRecord>> run_races(std::shared_ptr<const Track> track,
-                                          TournamentOptions options, const std::vector<int>& races,
-                                          const TournamentProgress& progress = {});
+solver::Result<std::vector<RaceRecord>> run_races(std::shared_ptr<const solver::Track> track,
+                                                  TournamentOptions options,
+                                                  const std::vector<int>& races,
+                                                  const TournamentProgress& progress = {});
 
 // Races 0 .. starts - 1 and their totals.
-Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
-                                        TournamentOptions options,
-                                        const TournamentProgress& progress = {});
+solver::Result<TournamentResult> run_tournament(std::shared_ptr<const solver::Track> track,
+                                                TournamentOptions options,
+                                                const TournamentProgress& progress = {});
 
 // Options as run: v_max_by_position filled in with default_speeds when empty, deadline_ms 0.
 TournamentOptions resolved(TournamentOptions options);
@@ -184,8 +187,8 @@ TournamentOptions resolved(TournamentOptions options);
 // Race k alone: its simulator (starts, speeds, planners as in the tournament) with the record's
 // start fields filled in (race, seed, ego, planners, v_max, initial states). run() it and pass the
 // result to record_outcome to complete the record. This is how a race is re-run on its own.
-Result<Simulator> race_simulator(std::shared_ptr<const Track> track, TournamentOptions options,
-                                 int race, RaceRecord* record);
+solver::Result<Simulator> race_simulator(std::shared_ptr<const solver::Track> track,
+                                         TournamentOptions options, int race, RaceRecord* record);
 // Fills the record's outcome fields (winner, order, finish times, counts, collisions with their
 // culprit by collision_culprit, solve times) from a race's result; dt is the step length [s].
 void record_outcome(const SimResult& result, double dt, RaceRecord* record);
@@ -194,4 +197,4 @@ void record_outcome(const SimResult& result, double dt, RaceRecord* record);
 TournamentResult summarize_tournament(const TournamentOptions& options,
                                       std::vector<RaceRecord> races);
 
-}  // namespace rapid::solver
+}  // namespace rapid::sim
