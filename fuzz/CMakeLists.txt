@@ -34,10 +34,12 @@ add_library(fuzz_server_readers STATIC ${server_src}/config.cpp ${server_src}/js
                                        ${PROJECT_SOURCE_DIR}/solver/io/src/options_json.cpp)
 target_include_directories(fuzz_server_readers PUBLIC ${server_src}
                                                       ${PROJECT_SOURCE_DIR}/solver/io/include)
-target_link_libraries(fuzz_server_readers PUBLIC rapid::solver nlohmann_json::nlohmann_json)
+target_link_libraries(fuzz_server_readers PUBLIC rapid::solver rapid::sim
+                                                 nlohmann_json::nlohmann_json)
 add_library(fuzz_track_reader STATIC ${PROJECT_SOURCE_DIR}/solver/io/src/track_files.cpp)
 target_include_directories(fuzz_track_reader PUBLIC ${PROJECT_SOURCE_DIR}/solver/io/include)
-target_link_libraries(fuzz_track_reader PUBLIC rapid::solver PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(fuzz_track_reader PUBLIC rapid::solver rapid::sim
+                                        PRIVATE nlohmann_json::nlohmann_json)
 
 rapid_add_fuzzer(fuzz_request_bodies fuzz_server_readers)
 rapid_add_fuzzer(fuzz_ws_messages fuzz_server_readers)

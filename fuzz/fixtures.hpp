@@ -5,13 +5,13 @@
 #include <string>
 
 #include "race_json.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 namespace rapid::fuzz {
 
 inline const std::shared_ptr<const solver::Track>& hairpin() {
   static const auto track =
-      std::make_shared<const solver::Track>(solver::builtin_track("hairpin").value());
+      std::make_shared<const solver::Track>(sim::builtin_track("hairpin").value());
   return track;
 }
 

@@ -25,7 +25,7 @@ add_library(rapid::server ALIAS rapid_server)
 target_include_directories(rapid_server PUBLIC include PRIVATE src)
 target_link_libraries(rapid_server
   PUBLIC rapid::solver
-  PRIVATE rapid::io rapid::store nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
+  PRIVATE rapid::sim rapid::io rapid::store nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
           Threads::Threads)
 target_compile_definitions(rapid_server PRIVATE
   RAPID_VERSION="${PROJECT_VERSION}"

@@ -6,8 +6,8 @@ target_link_libraries(rapid_doctest_main PUBLIC doctest::doctest)
 # One executable per area so that ctest -j runs them in parallel.
 function(rapid_add_test name)
   add_executable(${name} unit/${name}.cpp)
-  target_link_libraries(${name} PRIVATE rapid_doctest_main rapid::solver rapid::io doctest::doctest
-                                        nlohmann_json::nlohmann_json)
+  target_link_libraries(${name} PRIVATE rapid_doctest_main rapid::solver rapid::sim rapid::io
+                                        doctest::doctest nlohmann_json::nlohmann_json)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/solver/src)
   target_compile_definitions(${name} PRIVATE RAPID_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                              RAPID_CLI="$<TARGET_FILE:rapid>")
@@ -65,7 +65,7 @@ set_tests_properties(load_smoke PROPERTIES TIMEOUT 240 RUN_SERIAL TRUE)
 
 # The daemon's JSON mapping and worker framing (its internals, hence server/src).
 add_executable(test_server_json unit/test_server_json.cpp)
-target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server rapid::solver rapid::io
+target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server rapid::solver rapid::sim rapid::io
                                                doctest::doctest nlohmann_json::nlohmann_json)
 target_include_directories(test_server_json PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
 add_test(NAME test_server_json COMMAND test_server_json)

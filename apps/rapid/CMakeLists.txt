@@ -8,5 +8,5 @@ add_executable(rapid
   cmd_serve.cpp
   common.cpp
 )
-target_link_libraries(rapid PRIVATE rapid::solver rapid::io rapid::server CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(rapid PRIVATE rapid::solver rapid::sim rapid::io rapid::server CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(rapid PRIVATE -Wall -Wextra -Wno-unused-parameter)

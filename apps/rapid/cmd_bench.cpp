@@ -33,7 +33,7 @@ struct BenchEntry {
   int agents = 0;
   int ego_slot = 0;
   int steps = 0;
-  solver::Summary solve_ms;
+  sim::Summary solve_ms;
   double iterations_median = 0;
   int fallbacks = 0;
   int failed_plans = 0;
@@ -43,7 +43,7 @@ struct BenchEntry {
   bool anyone_finished = false;
 };
 
-json summary_json(const solver::Summary& s) {
+json summary_json(const sim::Summary& s) {
   return json{{"count", s.count}, {"mean", s.mean}, {"std", s.std}, {"median", s.median},
               {"p90", s.p90},     {"max", s.max},   {"min", s.min}};
 }
@@ -71,11 +71,11 @@ int run_one(const BenchArgs& args, int n, solver::PlannerKind ego_kind, BenchEnt
   flags.laps = static_cast<int>(std::ceil(distance / race.track->length())) + 1;
   if (int bad = make_race(cmd, flags, planners, vmax, &race); bad != kExitOk) return bad;
 
-  auto sim = solver::Simulator::create(race.track, race.agents, race.options, race.sim);
+  auto sim = sim::Simulator::create(race.track, race.agents, race.options, race.sim);
   if (!sim) return report_errors(cmd, {sim.error()});
-  const solver::SimResult r = sim->run();
+  const sim::SimResult r = sim->run();
 
-  const solver::AgentReport& ego = r.agents[slot];
+  const sim::AgentReport& ego = r.agents[slot];
   std::vector<double> iterations;
   for (const auto& step : r.log) {
     if (slot < static_cast<int>(step.iterations.size()) && step.iterations[slot] >= 0) {
@@ -87,7 +87,7 @@ int run_one(const BenchArgs& args, int n, solver::PlannerKind ego_kind, BenchEnt
   out->ego_slot = slot;
   out->steps = r.steps;
   out->solve_ms = ego.solve_ms;
-  out->iterations_median = solver::summarize(iterations).median;
+  out->iterations_median = sim::summarize(iterations).median;
   out->fallbacks = ego.fallbacks;
   out->failed_plans = ego.failed_plans;
   out->collisions = static_cast<int>(r.collisions.size());

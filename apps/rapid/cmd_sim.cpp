@@ -29,8 +29,8 @@ std::string format_time(const std::optional<double>& t) {
   return buf;
 }
 
-void print_summary(const std::string& track_label, const solver::Simulator& sim,
-                   const solver::SimResult& r) {
+void print_summary(const std::string& track_label, const sim::Simulator& sim,
+                   const sim::SimResult& r) {
   const solver::Track& track = sim.track();
   std::printf("race on %s (%s, %.1f m to the finish), %zu agents, seed %llu, dt %.3g s\n",
               track_label.c_str(), track.closed() ? "closed" : "open",
@@ -88,9 +88,9 @@ int run_sim(const SimArgs& args) {
   if (int bad = make_race(cmd, args.race, planners, vmax, &race); bad != kExitOk) return bad;
 
   race.sim.record_plans = args.record_plans;
-  auto sim = solver::Simulator::create(race.track, race.agents, race.options, race.sim);
+  auto sim = sim::Simulator::create(race.track, race.agents, race.options, race.sim);
   if (!sim) return report_errors(cmd, {sim.error()});
-  const solver::SimResult result = sim->run();
+  const sim::SimResult result = sim->run();
 
   print_summary(args.race.track, *sim, result);
   int code = kExitOk;

@@ -1,6 +1,6 @@
 // `rapid tournament`: the paper's Table I protocol (and Tables III, IV): many seeded races of an
 // ego planner against opponents from random starts around the start line. The protocol itself is
-// solver/tournament.hpp; this file maps flags to TournamentOptions, shows progress on stderr and
+// sim/tournament.hpp; this file maps flags to TournamentOptions, shows progress on stderr and
 // prints the table. With --race K it re-runs race K alone (the same starts) and can write its full
 // race JSON and SVG.
 #include <poll.h>
@@ -20,7 +20,7 @@
 #include "common.hpp"
 #include "rapid/io/race_log.hpp"
 #include "rapid/io/tournament_json.hpp"
-#include "rapid/solver/tournament.hpp"
+#include "rapid/sim/tournament.hpp"
 
 namespace rapid::cli {
 
@@ -31,7 +31,7 @@ struct TournamentArgs {
   std::string ego = "rapid";
   std::string opponent = "reactive";
   std::string model = "dubins";
-  solver::TournamentOptions options;
+  sim::TournamentOptions options;
   int jobs = 1;
   double vmax_leader = 0, vmax_middle = 0, vmax_follower = 0;  // 0: the protocol's default
   int laps = 1;
@@ -68,7 +68,7 @@ int report(const std::string& command, const std::vector<solver::Error>& errors)
 }
 
 // A bar that redraws itself on a terminal; one plain line per race otherwise (logs, pipes).
-solver::TournamentProgress progress_printer() {
+sim::TournamentProgress progress_printer() {
   const bool tty = ::isatty(::fileno(stderr)) != 0;
   return [tty](int done, int total) {
     if (tty) {
@@ -107,9 +107,9 @@ struct Worker {
 // to this process, which merges them by race index. Processes, not threads: MUMPS (under Debian's
 // Ipopt 3.11) is not thread-safe. Races are independent and seeded from (seed, race), so the
 // records are the same as with one process.
-solver::Result<std::vector<solver::RaceRecord>> run_in_workers(
-    const std::shared_ptr<const solver::Track>& track, const solver::TournamentOptions& options,
-    int jobs, const solver::TournamentProgress& progress) {
+solver::Result<std::vector<sim::RaceRecord>> run_in_workers(
+    const std::shared_ptr<const solver::Track>& track, const sim::TournamentOptions& options,
+    int jobs, const sim::TournamentProgress& progress) {
   std::fflush(stdout);
   std::fflush(stderr);
   std::vector<Worker> workers;
@@ -130,7 +130,7 @@ solver::Result<std::vector<solver::RaceRecord>> run_in_workers(
       std::vector<int> mine;
       for (int k = j; k < options.starts; k += jobs) mine.push_back(k);
       auto records =
-          solver::run_races(track, options, mine, [&](int, int) { write_all(fds[1], "+\n"); });
+          sim::run_races(track, options, mine, [&](int, int) { write_all(fds[1], "+\n"); });
       std::string message;
       if (records) {
         message = "R" + io::race_records_json(*records) + "\n";
@@ -189,7 +189,7 @@ solver::Result<std::vector<solver::RaceRecord>> run_in_workers(
     }
   }
 
-  std::vector<solver::RaceRecord> all;
+  std::vector<sim::RaceRecord> all;
   std::string failure;
   bool bad_input = false;
   for (Worker& w : workers) {
@@ -238,8 +238,8 @@ std::string speeds_text(const std::vector<double>& v) {
   return out + " m/s";
 }
 
-void print_table(const std::string& track_label, const solver::TournamentResult& t) {
-  const solver::TournamentOptions& o = t.options;
+void print_table(const std::string& track_label, const sim::TournamentResult& t) {
+  const sim::TournamentOptions& o = t.options;
   std::printf("tournament on %s: %s (ego) vs %s, %d agents (%s), %d starts, seed %llu\n",
               track_label.c_str(), solver::to_string(o.ego), solver::to_string(o.opponent),
               o.agents, solver::to_string(o.model), t.starts,
@@ -247,7 +247,7 @@ void print_table(const std::string& track_label, const solver::TournamentResult&
   std::printf("speed bounds by starting position: %s\n", speeds_text(o.v_max_by_position).c_str());
   std::printf("%-20s %20s %9s %9s %9s %6s\n", "", "solve ms mean ± std", "median", "p90", "max",
               "wins");
-  auto row = [](const std::string& who, const solver::Summary& s, int wins) {
+  auto row = [](const std::string& who, const sim::Summary& s, int wins) {
     char mean[48];
     std::snprintf(mean, sizeof mean, "%.2f ± %.2f", s.mean, s.std);
     // "±" is two bytes in UTF-8: pad by one more so the columns line up.
@@ -287,11 +287,11 @@ void print_table(const std::string& track_label, const solver::TournamentResult&
 int run_single_race(const TournamentArgs& args, std::shared_ptr<const solver::Track> track,
                     const std::string& track_label) {
   const char* cmd = "tournament";
-  solver::RaceRecord record;
-  auto sim = solver::race_simulator(track, args.options, args.race, &record);
+  sim::RaceRecord record;
+  auto sim = sim::race_simulator(track, args.options, args.race, &record);
   if (!sim) return report(cmd, {sim.error()});
-  const solver::SimResult result = sim->run();
-  solver::record_outcome(result, args.options.planner.dt, &record);
+  const sim::SimResult result = sim->run();
+  sim::record_outcome(result, args.options.planner.dt, &record);
   std::printf("race %d of seed %llu on %s: ego %s starts %d of %d\n", record.race,
               static_cast<unsigned long long>(args.options.seed), track_label.c_str(),
               solver::to_string(args.options.ego), record.ego + 1, args.options.agents);
@@ -321,7 +321,7 @@ int run_single_race(const TournamentArgs& args, std::shared_ptr<const solver::Tr
 
 int run_tournament_command(TournamentArgs args) {
   const char* cmd = "tournament";
-  solver::TournamentOptions& o = args.options;
+  sim::TournamentOptions& o = args.options;
   if (!solver::parse_planner_kind(args.ego, &o.ego)) {
     return usage_error(cmd,
                        "--ego: unknown planner '" + args.ego + "' (known: rapid, reactive, seibr)");
@@ -343,7 +343,7 @@ int run_tournament_command(TournamentArgs args) {
       return usage_error(cmd, "--vmax-leader/--vmax-middle/--vmax-follower must be positive [m/s]");
     }
   }
-  o.v_max_by_position = solver::default_speeds(o.model, o.agents);
+  o.v_max_by_position = sim::default_speeds(o.model, o.agents);
   if (args.vmax_leader > 0) o.v_max_by_position.front() = args.vmax_leader;
   if (args.vmax_follower > 0) o.v_max_by_position.back() = args.vmax_follower;
   if (args.vmax_middle > 0) o.v_max_by_position[1] = args.vmax_middle;
@@ -358,7 +358,7 @@ int run_tournament_command(TournamentArgs args) {
       args.track.empty() ? (o.agents == 3 ? "narrow" : "hairpin") : args.track;
   auto track = load_track(label, args.laps, args.closed);
   if (!track) return usage_error(cmd, "--track: " + track.error().message);
-  if (auto errors = solver::validate(o); !errors.empty()) return report(cmd, errors);
+  if (auto errors = sim::validate(o); !errors.empty()) return report(cmd, errors);
 
   std::shared_ptr<const solver::Track> shared = std::move(track).value();
   if (args.race >= 0) return run_single_race(args, shared, label);
@@ -366,18 +366,18 @@ int run_tournament_command(TournamentArgs args) {
   if (args.jobs < 1 || args.jobs > 64) return usage_error(cmd, "--jobs must be in [1, 64]");
   // Bad planners (make_planner's Errors) are input errors: find them before any worker starts.
   {
-    solver::RaceRecord probe;
-    auto sim = solver::race_simulator(shared, o, 0, &probe);
+    sim::RaceRecord probe;
+    auto sim = sim::race_simulator(shared, o, 0, &probe);
     if (!sim) return report(cmd, {sim.error()});
   }
-  solver::TournamentResult result;
+  sim::TournamentResult result;
   const int jobs = std::min(args.jobs, o.starts);
   if (jobs <= 1) {
-    auto run = solver::run_tournament(shared, o, progress_printer());
+    auto run = sim::run_tournament(shared, o, progress_printer());
     if (!run) return report(cmd, {run.error()});
     result = std::move(run).value();
   } else {
-    auto races = run_in_workers(shared, solver::resolved(o), jobs, progress_printer());
+    auto races = run_in_workers(shared, sim::resolved(o), jobs, progress_printer());
     if (!races) {
       if (races.error().code == solver::ErrorCode::io_error) {
         std::cerr << "rapid tournament: error: " << races.error().message << "\n";
@@ -385,7 +385,7 @@ int run_tournament_command(TournamentArgs args) {
       }
       return report(cmd, {races.error()});
     }
-    result = solver::summarize_tournament(solver::resolved(o), std::move(races).value());
+    result = sim::summarize_tournament(sim::resolved(o), std::move(races).value());
   }
   print_table(label, result);
   if (!args.json_path.empty()) {
@@ -414,7 +414,7 @@ void add_tournament_command(CLI::App& app, int* code) {
   t->add_option("--ego", args->ego, "Ego planner: rapid, reactive, seibr")->capture_default_str();
   t->add_option("--opponent", args->opponent, "Every other agent's planner")->capture_default_str();
   t->add_option("--model", args->model, "Agent model: dubins or quadrotor")->capture_default_str();
-  solver::TournamentOptions& o = args->options;
+  sim::TournamentOptions& o = args->options;
   t->add_option("--agents", o.agents, "2 (Tables I, III) or 3 (Table IV)")->capture_default_str();
   t->add_option("--starts", o.starts, "Number of races (random starts)")->capture_default_str();
   t->add_option("--seed", o.seed, "Tournament seed; race k draws from (seed, k)")

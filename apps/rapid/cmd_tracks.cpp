@@ -8,7 +8,7 @@
 
 #include "common.hpp"
 #include "rapid/io/race_log.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 namespace rapid::cli {
 
@@ -55,8 +55,8 @@ json track_facts(const solver::Track& track, double radius) {
 
 int run_list(bool as_json) {
   json rows = json::array();
-  for (const std::string& name : solver::builtin_track_names()) {
-    auto track = solver::builtin_track(name);
+  for (const std::string& name : sim::builtin_track_names()) {
+    auto track = sim::builtin_track(name);
     if (!track) {
       std::cerr << "rapid tracks list: error: built-in track '" << name
                 << "' does not build: " << track.error().message << "\n";

@@ -186,7 +186,7 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required) {
       ->capture_default_str();
   command.add_option("--max-iterations", o.max_iterations, "Ipopt iteration cap per solve")
       ->capture_default_str();
-  solver::GridOptions& g = flags.sim.grid;
+  sim::GridOptions& g = flags.sim.grid;
   command.add_option("--grid-gap", g.gap, "Arc length between grid slots [m]")
       ->capture_default_str();
   command
@@ -220,7 +220,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
   race.options = flags.options;
   race.sim = flags.sim;
   for (std::size_t i = 0; i < planners.size(); ++i) {
-    solver::SimAgent agent;
+    sim::SimAgent agent;
     agent.spec.id = "agent" + std::to_string(i);
     agent.spec.model = model;
     agent.spec.limits = solver::default_limits(model);
@@ -235,7 +235,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
     errors.push_back(
         solver::make_error(solver::ErrorCode::out_of_range, "max_steps must be >= 1", "max_steps"));
   }
-  const solver::GridOptions& g = race.sim.grid;
+  const sim::GridOptions& g = race.sim.grid;
   if (!(g.gap >= 0) || !(g.jitter >= 0) || !std::isfinite(g.gap) || !std::isfinite(g.jitter) ||
       !std::isfinite(g.lateral) || !std::isfinite(g.speed)) {
     errors.push_back(solver::make_error(solver::ErrorCode::out_of_range,

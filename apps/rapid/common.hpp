@@ -6,9 +6,9 @@
 #include <string>
 #include <vector>
 
+#include "rapid/sim/simulator.hpp"
 #include "rapid/solver/error.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/simulator.hpp"
 #include "rapid/solver/track.hpp"
 
 namespace rapid::cli {
@@ -61,7 +61,7 @@ struct RaceFlags {
   std::string track;
   std::string model = "dubins";
   solver::PlannerOptions options;
-  solver::SimOptions sim;
+  sim::SimOptions sim;
   int laps = 1;
   std::optional<bool> closed;  // --closed / --open
 };
@@ -70,9 +70,9 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required);
 // A race ready for Simulator::create.
 struct Race {
   std::shared_ptr<const solver::Track> track;
-  std::vector<solver::SimAgent> agents;
+  std::vector<sim::SimAgent> agents;
   solver::PlannerOptions options;
-  solver::SimOptions sim;
+  sim::SimOptions sim;
 };
 // Builds the race from the flags, one agent per planner (ids "agent0", "agent1", ...; v_max from
 // `vmax` when not empty, else the model's default). Reports every field error on stderr and returns

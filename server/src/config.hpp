@@ -39,8 +39,8 @@ struct Limits {
   // that ends the reading of a client that sends without end.
   int linger_ms = 5000;  // 0: closed at once
   std::size_t linger_bytes = 128u << 20;
-  int max_log_records = 1000000;   // per race; more is refused (never silently dropped)
-  // A simulation's max_steps, given or by default (solver::default_max_steps: a 7.2 km lap with
+  int max_log_records = 1000000;  // per race; more is refused (never silently dropped)
+  // A simulation's max_steps, given or by default (sim::default_max_steps: a 7.2 km lap with
   // Dubins' default 2.5 m/s needs ~58000).
   int max_sim_steps = 100000;
   // A plan with a deadline waits for its worker at most this long past the deadline, then is

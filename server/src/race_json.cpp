@@ -71,9 +71,9 @@ solver::RaceSetup RaceDef::setup(std::shared_ptr<const solver::Track> t) const {
   return s;
 }
 
-std::vector<solver::SimAgent> RaceDef::sim_agents() const {
-  std::vector<solver::SimAgent> out;
-  for (const auto& a : agents) out.push_back(solver::SimAgent{a.spec, a.planner});
+std::vector<sim::SimAgent> RaceDef::sim_agents() const {
+  std::vector<sim::SimAgent> out;
+  for (const auto& a : agents) out.push_back(sim::SimAgent{a.spec, a.planner});
   return out;
 }
 
@@ -216,12 +216,11 @@ int default_max_steps(const RaceDef& def, const solver::Track& track, const Limi
     if (a.initial_state) x0.push_back(*a.initial_state);
   }
   if (x0.size() != specs.size()) {  // the grid, as the simulation places it
-    solver::GridOptions grid;
+    sim::GridOptions grid;
     grid.jitter = def.sim.grid_jitter;
-    x0 = solver::grid_states(track, specs, grid, def.sim.seed);
+    x0 = sim::grid_states(track, specs, grid, def.sim.seed);
   }
-  return std::min(solver::default_max_steps(track, specs, x0, def.options.dt),
-                  limits.max_sim_steps);
+  return std::min(sim::default_max_steps(track, specs, x0, def.options.dt), limits.max_sim_steps);
 }
 
 Json race_def_json(const RaceDef& def) {

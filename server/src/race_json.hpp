@@ -10,8 +10,8 @@
 
 #include "config.hpp"
 #include "json_in.hpp"
+#include "rapid/sim/simulator.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/simulator.hpp"
 
 namespace rapid::server {
 
@@ -23,7 +23,7 @@ struct RaceAgent {
 
 struct SimSettings {
   // parse_race_def fills it in when the definition has none: default_max_steps() below.
-  int max_steps = solver::kMinBudgetSteps;
+  int max_steps = sim::kMinBudgetSteps;
   std::uint64_t seed = 1;
   double grid_jitter = 0.0;  // [m]
 };
@@ -36,14 +36,14 @@ struct RaceDef {
 
   int index_of(const std::string& id) const;  // -1 if unknown
   solver::RaceSetup setup(std::shared_ptr<const solver::Track> track) const;
-  std::vector<solver::SimAgent> sim_agents() const;
+  std::vector<sim::SimAgent> sim_agents() const;
 };
 
 using TrackLookup = std::function<std::shared_ptr<const solver::Track>(const std::string&)>;
 
 // A race definition (POST /api/v1/races). Tracks are looked up by name (404 if unknown).
 Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits, const TrackLookup& tracks);
-// The simulation's step budget when the definition gives none: solver::default_max_steps from
+// The simulation's step budget when the definition gives none: sim::default_max_steps from
 // the agents' initial states (or the grid), at most limits.max_sim_steps.
 int default_max_steps(const RaceDef& def, const solver::Track& track, const Limits& limits);
 // The definition with every default filled in: parse_race_def(race_def_json(d)) == d.

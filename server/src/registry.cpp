@@ -7,7 +7,7 @@
 #include <random>
 
 #include "rapid/io/track_files.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 namespace rapid::server {
 
@@ -98,8 +98,8 @@ Expected<std::unique_ptr<Registry>> Registry::open(const ServerConfig& config, s
   store_options.max_log_records_per_race = config.limits.max_log_records;
   r->store_ = store::Store::open(config.state_dir, &error, store_options);
   if (!r->store_) return api_error(500, "internal", "cannot open the state store: " + error);
-  for (const auto& name : solver::builtin_track_names()) {
-    auto track = solver::builtin_track(name);
+  for (const auto& name : sim::builtin_track_names()) {
+    auto track = sim::builtin_track(name);
     if (!track) continue;
     TrackEntry e;
     e.builtin = true;

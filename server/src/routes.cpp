@@ -60,8 +60,8 @@ Json info_json(const Registry& registry) {
       {"simulation_defaults",
        {{"max_steps", nullptr},  // per race: default_max_steps (race_json.hpp)
         {"max_steps_rule",
-         {{"speed_fraction", solver::kBudgetSpeedFraction},
-          {"min_steps", solver::kMinBudgetSteps},
+         {{"speed_fraction", sim::kBudgetSpeedFraction},
+          {"min_steps", sim::kMinBudgetSteps},
           {"max_steps", registry.config().limits.max_sim_steps}}},
         {"seed", SimSettings{}.seed},
         {"grid_jitter", SimSettings{}.grid_jitter}}},

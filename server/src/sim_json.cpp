@@ -6,7 +6,7 @@
 
 namespace rapid::server {
 
-Json sim_step_json(const solver::SimStepReport& r, const RaceDef& race) {
+Json sim_step_json(const sim::SimStepReport& r, const RaceDef& race) {
   const std::size_t n = race.agents.size();
   Json states = Json::object(), controls = Json::object(), plans = Json::object(),
        joint = Json::object(), status = Json::object(), solve_ms = Json::object(),
@@ -77,7 +77,7 @@ Json sim_step_json(const solver::SimStepReport& r, const RaceDef& race) {
               {"done", r.done}};
 }
 
-Json sim_result_json(const solver::SimSession& session, const std::string& track_label) {
+Json sim_result_json(const sim::SimSession& session, const std::string& track_label) {
   io::RaceJsonOptions options;
   options.track_label = track_label;
   options.include_log = false;

@@ -5,11 +5,11 @@
 
 #include "json_in.hpp"
 #include "race_json.hpp"
-#include "rapid/solver/simulator.hpp"
+#include "rapid/sim/simulator.hpp"
 
 namespace rapid::server {
 
-Json sim_step_json(const solver::SimStepReport& report, const RaceDef& race);
-Json sim_result_json(const solver::SimSession& session, const std::string& track_label);
+Json sim_step_json(const sim::SimStepReport& report, const RaceDef& race);
+Json sim_result_json(const sim::SimSession& session, const std::string& track_label);
 
 }  // namespace rapid::server

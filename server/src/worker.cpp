@@ -46,7 +46,7 @@ struct Race {
   RaceDef def;
   std::shared_ptr<const solver::Track> track;
   std::map<int, std::unique_ptr<solver::Planner>> planners;  // by ego
-  std::optional<solver::SimSession> sim;
+  std::optional<sim::SimSession> sim;
   SimState sim_state = SimState::idle;
   bool realtime = true;
   std::int64_t next_step_ns = 0;
@@ -209,7 +209,7 @@ class Worker {
 
   // A fresh session from the race's definition (its initial states or the grid).
   std::optional<ApiError> make_session(Race& race) {
-    solver::SimOptions opts;
+    sim::SimOptions opts;
     opts.max_steps = race.def.sim.max_steps;
     opts.seed = race.def.sim.seed;
     opts.grid.jitter = race.def.sim.grid_jitter;
@@ -218,8 +218,8 @@ class Worker {
       for (const auto& a : race.def.agents) x0.push_back(*a.initial_state);
       opts.initial_states = std::move(x0);
     }
-    auto session = solver::SimSession::create(race.track, race.def.sim_agents(), race.def.options,
-                                              std::move(opts));
+    auto session = sim::SimSession::create(race.track, race.def.sim_agents(), race.def.options,
+                                           std::move(opts));
     if (!session) return from_solver(session.error());
     race.sim.emplace(std::move(*session));
     return std::nullopt;

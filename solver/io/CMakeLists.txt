@@ -1,4 +1,6 @@
 # rapid_io: files around the core (track files, race logs, SVG). May use nlohmann-json; no HTTP.
+# On rapid::sim too: race logs and tournament JSON write the harness's results, and a track file
+# argument may name a built-in track.
 add_library(rapid_io
   src/track_files.cpp
   src/svg.cpp
@@ -9,7 +11,7 @@ add_library(rapid_io
 add_library(rapid::io ALIAS rapid_io)
 target_include_directories(rapid_io PUBLIC include)
 # Public: options_json.hpp gives nlohmann::json (the daemon writes the same planner options).
-target_link_libraries(rapid_io PUBLIC rapid::solver nlohmann_json::nlohmann_json)
+target_link_libraries(rapid_io PUBLIC rapid::solver rapid::sim nlohmann_json::nlohmann_json)
 target_compile_options(rapid_io PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # rapid_corpus: the judge's recorded problems (docs/solver_judge.md). It reads and writes the

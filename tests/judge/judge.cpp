@@ -19,12 +19,13 @@
 #include "ocp_corpus.hpp"
 #include "ocp_tnlp.hpp"
 #include "rapid/io/track_files.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
-#include "rapid/solver/simulator.hpp"
-#include "rapid/solver/tournament.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
+#include "rapid/sim/simulator.hpp"
+#include "rapid/sim/tournament.hpp"
 
 namespace fs = std::filesystem;
 namespace sv = rapid::solver;
+namespace sm = rapid::sim;
 namespace sd = rapid::solver::detail;
 namespace io = rapid::io;
 using nlohmann::json;
@@ -304,10 +305,10 @@ int record(const std::string& out, const std::string& kidney, bool quick) {
     const auto seeds = quick ? std::vector<std::uint64_t>{sc.seeds.front()} : sc.seeds;
     for (std::uint64_t seed : seeds) {
       sink.seed = seed;
-      std::vector<sv::SimAgent> agents;
-      std::vector<double> vmax = sc.v_max.empty() ? sv::default_speeds(sc.model, n) : sc.v_max;
+      std::vector<sm::SimAgent> agents;
+      std::vector<double> vmax = sc.v_max.empty() ? sm::default_speeds(sc.model, n) : sc.v_max;
       for (int i = 0; i < n; ++i) {
-        sv::SimAgent a;
+        sm::SimAgent a;
         a.spec.id = "a" + std::to_string(i);
         a.spec.model = sc.model;
         a.spec.limits = sv::default_limits(sc.model);
@@ -317,7 +318,7 @@ int record(const std::string& out, const std::string& kidney, bool quick) {
       }
       sv::PlannerOptions po;
       po.horizon = 5;
-      sv::SimOptions so;
+      sm::SimOptions so;
       so.seed = seed;
       so.max_steps = sc.window_start + kWindow;
       if (sc.grid) {
@@ -325,10 +326,10 @@ int record(const std::string& out, const std::string& kidney, bool quick) {
         so.grid.lateral = sc.grid_lateral;
         so.grid.jitter = sc.grid_jitter;
       } else {
-        std::mt19937_64 rng(sv::race_seed(seed, 0));
+        std::mt19937_64 rng(sm::race_seed(seed, 0));
         std::vector<sv::AgentSpec> specs;
-        auto starts = sv::sample_starts(*track, sc.model, n, agents[0].spec.limits.radius,
-                                        sv::StartSampling{}, rng);
+        auto starts = sm::sample_starts(*track, sc.model, n, agents[0].spec.limits.radius,
+                                        sm::StartSampling{}, rng);
         if (!starts) {
           std::cerr << sc.name << ": " << starts.error().message << "\n";
           return 1;
@@ -346,7 +347,7 @@ int record(const std::string& out, const std::string& kidney, bool quick) {
               new CertifyingPlanner(std::move(*p), &sink, sc.certify_every));
         return std::move(*p);
       };
-      auto session = sv::SimSession::create(track, agents, po, so, factory);
+      auto session = sm::SimSession::create(track, agents, po, so, factory);
       if (!session) {
         std::cerr << sc.name << ": " << session.error().field << ": " << session.error().message
                   << "\n";

@@ -5,13 +5,13 @@
 #include <memory>
 #include <string>
 
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 #include "rapid/solver/track.hpp"
 
 namespace rapid::test {
 
 inline std::shared_ptr<const solver::Track> track_named(const std::string& name) {
-  auto t = solver::builtin_track(name);
+  auto t = sim::builtin_track(name);
   REQUIRE(t.ok());
   return std::make_shared<const solver::Track>(std::move(t).value());
 }

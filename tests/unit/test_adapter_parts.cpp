@@ -144,11 +144,11 @@ TEST_CASE("replay source: rows delivered at their recorded times") {
 }
 
 TEST_CASE("sim: first-order lag, latency, dropout") {
-  SimSourceConfig sc;
+  rapid::sim::PlantConfig sc;
   sc.lag_tau_s = 0.1;
   sc.noise_std_m = 0;
   sc.latency_s = 0.05;
-  SimWorld w(sc);
+  rapid::sim::Plant w(sc);
   w.add_drone("cf1", 0, 0, 0);
   SimSink sink(&w);
   SimSource src(&w);
@@ -163,7 +163,7 @@ TEST_CASE("sim: first-order lag, latency, dropout") {
   CHECK(poses.back().x < w.drones().at("cf1").x);
 
   sc.dropout = 1.0;
-  SimWorld dropped(sc);
+  rapid::sim::Plant dropped(sc);
   dropped.add_drone("cf1", 0, 0, 0);
   SimSource dsrc(&dropped);
   poses.clear();

@@ -10,12 +10,13 @@
 #include "certificate.hpp"
 #include "ipopt_runner.hpp"
 #include "ocp_tnlp.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
+#include "rapid/sim/simulator.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/simulator.hpp"
 #include "support/scene.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 
 namespace {
 

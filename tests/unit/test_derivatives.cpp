@@ -22,11 +22,12 @@
 #include "ocp_corpus.hpp"
 #include "ocp_problem.hpp"
 #include "ocp_tnlp.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 #include "rapid/solver/dynamics.hpp"
 #include "support/scene.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 using namespace rapid::solver::detail;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;

@@ -11,8 +11,8 @@
 #include "kkt_error.hpp"
 #include "ocp_corpus.hpp"
 #include "ocp_tnlp.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
-#include "rapid/solver/simulator.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
+#include "rapid/sim/simulator.hpp"
 
 using namespace rapid::solver::detail;
 namespace io = rapid::io;
@@ -249,8 +249,9 @@ class Certifying final : public rapid::solver::Planner {
 
 TEST_CASE("judge: an observer sees every solve and changes no plan") {
   namespace sv = rapid::solver;
-  auto track = std::make_shared<const sv::Track>(*sv::builtin_track("hairpin"));
-  std::vector<sv::SimAgent> agents(3);
+  namespace sm = rapid::sim;
+  auto track = std::make_shared<const sv::Track>(*sm::builtin_track("hairpin"));
+  std::vector<sm::SimAgent> agents(3);
   const sv::PlannerKind kinds[] = {sv::PlannerKind::rapid, sv::PlannerKind::seibr,
                                    sv::PlannerKind::reactive};
   for (int i = 0; i < 3; ++i) {
@@ -258,7 +259,7 @@ TEST_CASE("judge: an observer sees every solve and changes no plan") {
     agents[i].spec.limits.v_max = 2.3 + 0.1 * i;
     agents[i].planner = kinds[i];
   }
-  sv::SimOptions so;
+  sm::SimOptions so;
   const int steps = 12;
   so.max_steps = steps;
   so.grid.gap = 0.8;
@@ -275,14 +276,14 @@ TEST_CASE("judge: an observer sees every solve and changes no plan") {
       if (kind != sv::PlannerKind::rapid) return std::move(*p);
       return std::unique_ptr<sv::Planner>(new Certifying(std::move(*p)));
     };
-    auto session = sv::SimSession::create(track, agents, {}, so, factory);
+    auto session = sm::SimSession::create(track, agents, {}, so, factory);
     REQUIRE(session.ok());
     while (!session->done()) REQUIRE(session->step().ok());
     return session->result();
   };
   std::vector<std::shared_ptr<CountingObserver>> seen;
-  const sv::SimResult plain = run(false, nullptr);
-  const sv::SimResult observed = run(true, &seen);
+  const sm::SimResult plain = run(false, nullptr);
+  const sm::SimResult observed = run(true, &seen);
   REQUIRE(plain.log.size() == observed.log.size());
   for (size_t k = 0; k < plain.log.size(); ++k) {
     for (size_t i = 0; i < plain.log[k].states.size(); ++i)

@@ -17,12 +17,13 @@
 #include <vector>
 
 #include "fallback.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
+#include "rapid/sim/simulator.hpp"
 #include "rapid/solver/dynamics.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/simulator.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 
 namespace {
 

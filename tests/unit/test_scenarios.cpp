@@ -9,12 +9,13 @@
 //   without a collision or an off-track step.
 #include <doctest/doctest.h>
 
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
+#include "rapid/sim/simulator.hpp"
 #include "rapid/solver/planner.hpp"
-#include "rapid/solver/simulator.hpp"
 #include "support/scene.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 
 namespace {
 

@@ -4,11 +4,12 @@
 // term (alpha_s = 0) it does not.
 #include <doctest/doctest.h>
 
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 #include "rapid/solver/planner.hpp"
 #include "support/scene.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 
 namespace {
 

@@ -8,7 +8,7 @@
 #include "json_in.hpp"
 #include "race_json.hpp"
 #include "rapid/io/options_json.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 #include "ws_message.hpp"
 
 #include <sys/socket.h>
@@ -20,7 +20,7 @@ namespace {
 
 std::shared_ptr<const rapid::solver::Track> hairpin() {
   static auto t =
-      std::make_shared<const rapid::solver::Track>(rapid::solver::builtin_track("hairpin").value());
+      std::make_shared<const rapid::solver::Track>(rapid::sim::builtin_track("hairpin").value());
   return t;
 }
 

@@ -9,11 +9,12 @@
 #include <numbers>
 
 #include "rapid/io/track_files.hpp"
-#include "rapid/solver/simulator.hpp"
+#include "rapid/sim/simulator.hpp"
 #include "rapid/solver/track.hpp"
 #include "support/scene.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 
 namespace {
 

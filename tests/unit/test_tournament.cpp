@@ -1,6 +1,6 @@
-// Tournaments (solver/tournament.hpp): start sampling, determinism, race subsets, the blame rule,
+// Tournaments (sim/tournament.hpp): start sampling, determinism, race subsets, the blame rule,
 // the JSON mapping and the CLI. Short races (few starts, small max_steps) keep the file fast.
-#include "rapid/solver/tournament.hpp"
+#include "rapid/sim/tournament.hpp"
 
 #include <doctest/doctest.h>
 #include <sys/wait.h>
@@ -14,11 +14,12 @@
 #include <string>
 
 #include "rapid/io/tournament_json.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
 using namespace rapid::solver;
+using namespace rapid::sim;
 
 namespace {
 

@@ -10,11 +10,12 @@
 #include <numbers>
 #include <random>
 
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 #include "rapid/solver/track.hpp"
 #include "spline.hpp"
 
 using namespace rapid::solver;
+using namespace rapid::sim;
 using Eigen::Vector2d;
 
 // Counts heap allocations so that project() can be checked to allocate nothing.

@@ -10,7 +10,7 @@
 
 #include "rapid/io/svg.hpp"
 #include "rapid/io/track_files.hpp"
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 using namespace rapid;
 using solver::ErrorCode;
@@ -227,8 +227,7 @@ TEST_CASE("TUM CSV: malformed lines are reported with their number") {
 
 TEST_CASE("JSON: round trip of every built-in track and a CSV track") {
   std::vector<solver::Track> tracks;
-  for (const auto& name : solver::builtin_track_names())
-    tracks.push_back(*solver::builtin_track(name));
+  for (const auto& name : sim::builtin_track_names()) tracks.push_back(*sim::builtin_track(name));
   tracks.push_back(*io::load_track_file(kData + "/kidney.csv"));
   for (const auto& t : tracks) {
     CAPTURE(t.name());
@@ -303,7 +302,7 @@ TEST_CASE("resolve_track: built-in names, then files") {
 }
 
 TEST_CASE("SVG: track layers, agents, markers, collisions") {
-  auto t = std::make_shared<const solver::Track>(*solver::builtin_track("hairpin"));
+  auto t = std::make_shared<const solver::Track>(*sim::builtin_track("hairpin"));
   io::SvgScene scene;
   scene.track = t;
   scene.title = "hairpin <test> & co";
@@ -354,8 +353,8 @@ TEST_CASE("SVG: track layers, agents, markers, collisions") {
 
 TEST_CASE("SVG: every built-in and test track renders (written to /tmp for a look)") {
   std::vector<std::shared_ptr<const solver::Track>> tracks;
-  for (const auto& name : solver::builtin_track_names())
-    tracks.push_back(std::make_shared<const solver::Track>(*solver::builtin_track(name)));
+  for (const auto& name : sim::builtin_track_names())
+    tracks.push_back(std::make_shared<const solver::Track>(*sim::builtin_track(name)));
   for (const char* f : {"/kidney.csv", "/chicane_open.csv"})
     tracks.push_back(std::make_shared<const solver::Track>(*io::load_track_file(kData + f)));
   for (const auto& t : tracks) {

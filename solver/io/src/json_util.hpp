@@ -4,7 +4,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "rapid/solver/stats.hpp"
+#include "rapid/sim/stats.hpp"
 
 namespace rapid::io::detail {
 
@@ -19,7 +19,7 @@ inline nlohmann::json vector_json(const Eigen::VectorXd& v) {
   return out;
 }
 
-inline nlohmann::json summary_json(const solver::Summary& s) {
+inline nlohmann::json summary_json(const sim::Summary& s) {
   return nlohmann::json{{"count", s.count}, {"mean", s.mean}, {"std", s.std}, {"median", s.median},
                         {"p90", s.p90},     {"max", s.max},   {"min", s.min}};
 }

@@ -15,8 +15,8 @@ namespace rapid::io {
 namespace {
 
 using nlohmann::json;
-using solver::SimResult;
-using solver::Simulator;
+using sim::SimResult;
+using sim::Simulator;
 
 using detail::number_or_null;
 using detail::summary_json;
@@ -36,8 +36,8 @@ json track_json(const solver::Track& track, const std::string& label) {
               {"laps", track.laps()}};
 }
 
-json grid_json(const solver::SimOptions& s) {
-  const solver::GridOptions& g = s.grid;
+json grid_json(const sim::SimOptions& s) {
+  const sim::GridOptions& g = s.grid;
   return json{{"explicit_states", s.initial_states.has_value()},
               {"gap", g.gap},
               {"lateral", g.lateral},
@@ -46,7 +46,7 @@ json grid_json(const solver::SimOptions& s) {
               {"jitter", g.jitter}};
 }
 
-json step_json(int index, const solver::SimStep& step) {
+json step_json(int index, const sim::SimStep& step) {
   json states = json::array(), controls = json::array(), solve_ms = json::array(),
        status = json::array(), iterations = json::array();
   for (const auto& x : step.states) states.push_back(vector_json(x));
@@ -75,7 +75,7 @@ std::string race_json_of(const Race& sim, const SimResult& result, const RaceJso
        offtrack = json::array(), fallbacks = json::array(), solve_ms = json::array(),
        progress = json::array();
   for (int i = 0; i < n; ++i) {
-    const solver::AgentReport& r = result.agents[i];
+    const sim::AgentReport& r = result.agents[i];
     const solver::AgentSpec& spec = sim.agents()[i].spec;
     const json ft = r.finish_time ? json(*r.finish_time) : json(nullptr);
     agents.push_back(json{{"index", i},
@@ -149,7 +149,7 @@ std::string race_json(const Simulator& sim, const SimResult& result,
   return race_json_of(sim, result, options);
 }
 
-std::string race_json(const solver::SimSession& session, const SimResult& result,
+std::string race_json(const sim::SimSession& session, const SimResult& result,
                       const RaceJsonOptions& options) {
   return race_json_of(session, result, options);
 }

@@ -25,7 +25,7 @@ json optional_int(const std::optional<int>& v) {
   return v ? json(*v) : json(nullptr);
 }
 
-json race_json(const solver::RaceRecord& r) {
+json race_json(const sim::RaceRecord& r) {
   json planners = json::array(), states = json::array(), finish = json::array(),
        collisions = json::array();
   for (auto p : r.planners) planners.push_back(solver::to_string(p));
@@ -40,7 +40,7 @@ json race_json(const solver::RaceRecord& r) {
                               {"caused_by", optional_int(c.caused_by)}});
   }
   json solve = json::array();
-  for (const auto& samples : r.solve_ms) solve.push_back(summary_json(solver::summarize(samples)));
+  for (const auto& samples : r.solve_ms) solve.push_back(summary_json(sim::summarize(samples)));
   return json{{"race", r.race},
               {"seed", r.seed},
               {"ego", r.ego},
@@ -77,8 +77,8 @@ std::optional<int> optional_int_from(const json& j) {
   return j.is_null() ? std::nullopt : std::optional<int>(j.get<int>());
 }
 
-solver::RaceRecord record_from(const json& j) {
-  solver::RaceRecord r;
+sim::RaceRecord record_from(const json& j) {
+  sim::RaceRecord r;
   r.race = j.at("race").get<int>();
   r.seed = j.at("seed").get<std::uint64_t>();
   r.ego = j.at("ego").get<int>();
@@ -102,10 +102,10 @@ solver::RaceRecord record_from(const json& j) {
   r.offtrack_steps = j.at("offtrack_steps").get<std::vector<int>>();
   r.clamped_controls = j.at("clamped_controls").get<std::vector<int>>();
   for (const json& c : j.at("collisions")) {
-    r.collisions.push_back(solver::RaceCollision{
-        c.at("step").get<int>(), c.at("time").get<double>(), c.at("a").get<int>(),
-        c.at("b").get<int>(), c.at("distance").get<double>(),
-        optional_int_from(c.at("caused_by"))});
+    r.collisions.push_back(sim::RaceCollision{c.at("step").get<int>(), c.at("time").get<double>(),
+                                              c.at("a").get<int>(), c.at("b").get<int>(),
+                                              c.at("distance").get<double>(),
+                                              optional_int_from(c.at("caused_by"))});
   }
   r.steps = j.at("steps").get<int>();
   r.stalled = j.at("stalled").get<bool>();
@@ -115,7 +115,7 @@ solver::RaceRecord record_from(const json& j) {
 
 }  // namespace
 
-std::string race_records_json(const std::vector<solver::RaceRecord>& records) {
+std::string race_records_json(const std::vector<sim::RaceRecord>& records) {
   json out = json::array();
   for (const auto& r : records) {
     json j = race_json(r);
@@ -125,14 +125,14 @@ std::string race_records_json(const std::vector<solver::RaceRecord>& records) {
   return out.dump();
 }
 
-solver::Result<std::vector<solver::RaceRecord>> parse_race_records(std::string_view text) {
+solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text) {
   try {
     const json doc = json::parse(text);
     if (!doc.is_array()) {
       return solver::make_error(solver::ErrorCode::parse_error, "race records: not an array",
                                 "races");
     }
-    std::vector<solver::RaceRecord> out;
+    std::vector<sim::RaceRecord> out;
     for (const json& j : doc) out.push_back(record_from(j));
     return out;
   } catch (const std::exception& e) {
@@ -141,11 +141,11 @@ solver::Result<std::vector<solver::RaceRecord>> parse_race_records(std::string_v
   }
 }
 
-std::string tournament_json(const solver::Track& track, const solver::TournamentResult& t,
+std::string tournament_json(const solver::Track& track, const sim::TournamentResult& t,
                             const TournamentJsonOptions& options) {
-  const solver::TournamentOptions& o = t.options;
+  const sim::TournamentOptions& o = t.options;
   const solver::PlannerOptions& p = o.planner;
-  const solver::StartSampling& s = o.sampling;
+  const sim::StartSampling& s = o.sampling;
   json by_start = json::array();
   for (const auto& [wins, races] : t.ego_first_by_start)
     by_start.push_back(json::array({wins, races}));

@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "rapid/solver/builtin_tracks.hpp"
+#include "rapid/sim/builtin_tracks.hpp"
 
 namespace rapid::io {
 namespace {
@@ -326,11 +326,11 @@ Result<solver::Track> load_track_file(const std::string& path, const TrackFileOp
 
 Result<solver::Track> resolve_track(const std::string& name_or_path,
                                     const TrackFileOptions& options) {
-  TrackSpec spec = solver::builtin_track_spec(name_or_path);
+  TrackSpec spec = sim::builtin_track_spec(name_or_path);
   if (spec.points.empty()) {
     if (!std::filesystem::exists(name_or_path)) {
       std::string list;
-      for (const auto& n : solver::builtin_track_names()) list += (list.empty() ? "" : ", ") + n;
+      for (const auto& n : sim::builtin_track_names()) list += (list.empty() ? "" : ", ") + n;
       return make_error(
           ErrorCode::invalid_argument,
           "'" + name_or_path + "' is neither a built-in track (" + list + ") nor an existing file",

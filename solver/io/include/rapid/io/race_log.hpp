@@ -6,7 +6,7 @@
 
 #include "rapid/solver/track.hpp"
 
-#include "rapid/solver/simulator.hpp"
+#include "rapid/sim/simulator.hpp"
 
 namespace rapid::io {
 
@@ -21,15 +21,15 @@ struct RaceJsonOptions {
 
 // The summary of `result` and the race that produced it (`sim` gives the track, agents, options,
 // seed and initial states) as JSON text.
-std::string race_json(const solver::Simulator& sim, const solver::SimResult& result,
+std::string race_json(const sim::Simulator& sim, const sim::SimResult& result,
                       const RaceJsonOptions& options = {});
 // The same for a live (or stopped) race: `result` is session.result().
-std::string race_json(const solver::SimSession& session, const solver::SimResult& result,
+std::string race_json(const sim::SimSession& session, const sim::SimResult& result,
                       const RaceJsonOptions& options = {});
 
 // The race as an SVG document: the track with its start and finish lines, each agent's path in its
 // colour, a marker every second (every round(1 / dt) steps) and a cross at each collision.
-std::string race_svg(const solver::Simulator& sim, const solver::SimResult& result);
+std::string race_svg(const sim::Simulator& sim, const sim::SimResult& result);
 
 // The track alone (edges, centerline, start and finish lines) as an SVG document.
 std::string track_svg(const solver::Track& track);

@@ -1,12 +1,12 @@
 #pragma once
-// A tournament (solver/tournament.hpp) as JSON text, schema "rapid.tournament/1" (documented in
+// A tournament (sim/tournament.hpp) as JSON text, schema "rapid.tournament/1" (documented in
 // docs/tournament.md): the totals, solve-time summaries of the ego and the opponents, and one
 // record per race with its initial states, so any race can be re-run on its own.
 #include <string>
 #include <string_view>
 #include <vector>
 
-#include "rapid/solver/tournament.hpp"
+#include "rapid/sim/tournament.hpp"
 
 namespace rapid::io {
 
@@ -20,13 +20,13 @@ struct TournamentJsonOptions {
   int indent = 2;               // -1: one line
 };
 
-std::string tournament_json(const solver::Track& track, const solver::TournamentResult& result,
+std::string tournament_json(const solver::Track& track, const sim::TournamentResult& result,
                             const TournamentJsonOptions& options = {});
 
 // Race records with their raw solve-time samples as one line of JSON, and back (bitwise: doubles
 // are written to round-trip). The worker processes of `rapid tournament --jobs` hand their races
 // to the parent this way. Parse errors have code parse_error and name the field.
-std::string race_records_json(const std::vector<solver::RaceRecord>& records);
-solver::Result<std::vector<solver::RaceRecord>> parse_race_records(std::string_view text);
+std::string race_records_json(const std::vector<sim::RaceRecord>& records);
+solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text);
 
 }  // namespace rapid::io
