@@ -35,7 +35,7 @@ def agents(v_max: float) -> List[Dict[str, Any]]:
 
 
 def budget(distance: float, v_max: float, dt: float = 0.1) -> int:
-    """solver::default_max_steps: the distance at half the slowest v_max, at least 600 steps."""
+    """sim::default_max_steps: the distance at half the slowest v_max, at least 600 steps."""
     return max(600, math.ceil(distance / (0.5 * v_max) / dt))
 
 

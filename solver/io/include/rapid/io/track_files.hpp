@@ -78,7 +78,7 @@ solver::Result<solver::Track> build_read_track(solver::TrackSpec spec, const Tra
 solver::Result<solver::Track> load_track_file(const std::string& path,
                                               const TrackFileOptions& options = {});
 
-// A built-in track name (see builtin_tracks.hpp), else a path to a track file.
+// A built-in track name (see rapid/sim/builtin_tracks.hpp), else a path to a track file.
 solver::Result<solver::Track> resolve_track(const std::string& name_or_path,
                                             const TrackFileOptions& options = {});
 
