@@ -10,6 +10,8 @@ add_library(rapid_solver
   src/ocp_problem.cpp
   src/ocp_tnlp.cpp
   src/kkt_error.cpp
+  src/ipm/ipm_linear.cpp
+  src/ipm/ipm_solver.cpp
   src/ipopt_runner.cpp
   src/fallback.cpp
   src/rapid_planner.cpp

@@ -3,6 +3,8 @@
 // over it.
 //   rapid_judge record --out tests/corpus      regenerate the committed corpus
 //   rapid_judge check tests/corpus [--every K] print the reference's summary (JSON)
+//   rapid_judge check tests/corpus --solver ipm   our interior-point solver (solver/src/ipm)
+//                                  beside the reference, interleaved (docs/solver_ipm.md)
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -15,6 +17,7 @@
 #include <random>
 #include <set>
 
+#include "ipm/ipm_solver.hpp"
 #include "judge_reference.hpp"
 #include "ocp_corpus.hpp"
 #include "ocp_tnlp.hpp"
@@ -465,6 +468,109 @@ int check(const std::string& folder, int every, int max_iterations, double tol,
   return 0;
 }
 
+// Our interior-point solver (solver/src/ipm) from each recorded start at the problem's own
+// (production) iteration cap, beside the reference, solve by solve (interleaved: the same load).
+int check_ipm(const std::string& folder, int every, int max_iterations, double tol,
+              bool list_failures, const std::string& linear) {
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  auto corpus = io::load_corpus(folder, every);
+  if (!corpus) {
+    std::cerr << corpus.error().message << "\n";
+    return 1;
+  }
+  sd::IpoptRunner runner;
+  sd::IpmWorkspace workspace;
+  sd::IpmOptions opt;
+  if (linear == "dense") opt.linear_solver = sd::IpmLinearSolver::dense;
+  struct Acc {
+    int count = 0, ref_solved = 0, ipm_solved = 0, ipm_solved_where_ref = 0, converged = 0;
+    int same = 0, better = 0, worse = 0;
+    std::map<std::string, int> statuses;
+    std::vector<double> it, ref_it, t, ref_t, t_it, ref_t_it;
+  };
+  std::map<std::string, Acc> by;
+  json failures = json::array();
+  for (const auto& e : corpus->entries) {
+    auto a0 = Clock::now();
+    const io::ReferenceResult r = io::reference_solve(e, runner, max_iterations, tol);
+    const double ref_s = std::chrono::duration<double>(Clock::now() - a0).count();
+    sd::IpmStart start{e.start.x, e.start.z_l, e.start.z_u, e.start.lambda, e.has_duals, e.warm};
+    opt.max_iterations = e.max_iterations;
+    a0 = Clock::now();
+    const sd::IpmResult q = sd::ipm_solve(e.problem, start, opt, workspace);
+    const double ipm_s = std::chrono::duration<double>(Clock::now() - a0).count();
+    const sd::KktError k = q.point.x.size() == e.start.x.size() ? sd::kkt_error(e.problem, q.point)
+                                                                : sd::KktError{.value = INFINITY};
+    const bool ref_ok = r.kkt.value <= sd::kJudgeTolerance, ok = k.value <= sd::kJudgeTolerance;
+    double scale = 1;
+    for (double v : r.point.lambda) scale += std::abs(v);
+    for (double v : r.point.z_l) scale += std::abs(v);
+    for (double v : r.point.z_u) scale += std::abs(v);
+    const double df = q.objective - r.objective;
+    std::vector<std::string> labels = e.labels;
+    labels.push_back("all");
+    for (const auto& l : labels) {
+      Acc& a = by[l];
+      ++a.count;
+      a.ref_solved += ref_ok;
+      a.ipm_solved += ok;
+      a.ipm_solved_where_ref += ok && ref_ok;
+      a.converged += q.status == sd::IpmStatus::converged;
+      ++a.statuses[sd::to_string(q.status)];
+      if (ok && ref_ok) {
+        if (std::abs(df) <= 1e-6 * scale)
+          ++a.same;
+        else if (df < 0)
+          ++a.better;
+        else
+          ++a.worse;
+      }
+      a.it.push_back(q.iterations);
+      a.ref_it.push_back(r.iterations);
+      a.t.push_back(ipm_s * 1e3);
+      a.ref_t.push_back(ref_s * 1e3);
+      a.t_it.push_back(ipm_s * 1e6 / std::max(1, q.iterations));
+      a.ref_t_it.push_back(ref_s * 1e6 / std::max(1, r.iterations));
+    }
+    if (list_failures && ref_ok && !ok)
+      failures.push_back({{"id", e.id},
+                          {"status", sd::to_string(q.status)},
+                          {"iterations", q.iterations},
+                          {"E", k.value},
+                          {"violation", k.constraint_violation},
+                          {"stationarity", k.stationarity},
+                          {"complementarity", k.complementarity},
+                          {"reference_iterations", r.iterations}});
+  }
+  auto stats = [](const std::vector<double>& v) {
+    return json{{"median", quantile(v, 0.5)}, {"p90", quantile(v, 0.9)}, {"max", quantile(v, 1.0)}};
+  };
+  json out;
+  for (auto& [l, a] : by) {
+    out["categories"][l] = {{"count", a.count},
+                            {"reference_E_le_1e-6", a.ref_solved},
+                            {"ipm_E_le_1e-6", a.ipm_solved},
+                            {"ipm_E_le_1e-6_where_reference", a.ipm_solved_where_ref},
+                            {"ipm_converged", a.converged},
+                            {"ipm_status", a.statuses},
+                            {"objective_same_better_worse", {a.same, a.better, a.worse}},
+                            {"ipm_iterations", stats(a.it)},
+                            {"reference_iterations", stats(a.ref_it)},
+                            {"ipm_ms_per_solve", stats(a.t)},
+                            {"reference_ms_per_solve", stats(a.ref_t)},
+                            {"ipm_us_per_iteration", stats(a.t_it)},
+                            {"reference_us_per_iteration", stats(a.ref_t_it)}};
+  }
+  out["every"] = every;
+  out["linear_solver"] = linear;
+  out["reference_tol"] = tol;
+  out["wall_s"] = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (list_failures) out["failures"] = failures;
+  std::cout << out.dump(2) << "\n";
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -484,7 +590,13 @@ int main(int argc, char** argv) {
   chk->add_option("--max-iter", max_iterations, "the reference's iteration cap");
   chk->add_option("--tol", tol, "the reference's Ipopt tol (the judge's is 1e-8)");
   chk->add_flag("--failures", failures, "list the problems the reference does not solve");
+  std::string solver = "ipopt", linear = "riccati";
+  chk->add_option("--solver", solver, "ipopt (the reference alone) or ipm (ours beside it)")
+      ->check(CLI::IsMember({"ipopt", "ipm"}));
+  chk->add_option("--linear", linear, "ipm's factorisation: riccati or dense")
+      ->check(CLI::IsMember({"riccati", "dense"}));
   CLI11_PARSE(app, argc, argv);
   if (rec->parsed()) return record(out, kidney, quick);
+  if (solver == "ipm") return check_ipm(folder, every, max_iterations, tol, failures, linear);
   return check(folder, every, max_iterations, tol, failures);
 }

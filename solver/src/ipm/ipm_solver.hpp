@@ -1,0 +1,115 @@
+#pragma once
+// Internal: RAPID's own primal-dual interior-point solver for the NLPs an OcpProblem describes
+// (issue 14, docs/solver_ipm.md). Wachter and Biegler's (2006) algorithm as the model: a barrier
+// with a monotone mu, slacks for the inequality rows, fraction to the boundary, a filter line
+// search, inertia correction by delta_w I; the Newton system is condensed (inequality rows into
+// their stage's Hessian block) and solved stage by stage (ipm_linear.hpp).
+//
+// Conventions are the judge's (kkt_error.hpp): the flat layout of ocp_problem.hpp (slacks of soft
+// rows last), Lagrangian f + lambda^T g - z_L^T x + z_U^T x; lambda_j <= 0 at an active lower row
+// bound. Fixed variables (x_L = x_U) are parameters: held at their bound, their z are 0.
+//
+// Pure: Eigen only, no files, threads or statics; every per-solve buffer lives in the caller's
+// IpmWorkspace (not yet allocation-free: see docs/solver_ipm.md).
+#include <Eigen/Core>
+#include <chrono>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "../kkt_error.hpp"
+#include "../ocp_problem.hpp"
+#include "ipm_linear.hpp"
+
+namespace rapid::solver::detail {
+
+enum class IpmLinearSolver {
+  riccati,  // stage-wise Riccati recursion over the T + 1 stage blocks (the default)
+  dense,    // the reference: null-space elimination of the dynamics, one dense LLT
+};
+
+struct IpmOptions {
+  int max_iterations = 60;            // the production cap of the planners
+  double tol = 1e-8;                  // Ipopt's scaled optimality error E_0 (its `tol`)
+  double complementarity_tol = 1e-7;  // and max |min(slack, multiplier)| (the judge's measure)
+  double constraint_tol = 1e-8;       // unscaled max constraint violation at the stop
+  double mu_init = 0.1;               // cold start (Ipopt's default)
+  double warm_mu_init = 1e-6;         // warm start (start with duals), as production sets Ipopt
+  double mu_min = 1e-11;              // floor of the barrier parameter
+  double kappa_mu = 0.2;              // mu <- max(mu_min, min(kappa_mu mu, mu^theta_mu))
+  double theta_mu = 1.5;
+  double kappa_eps = 10.0;        // barrier subproblem solved when E_mu <= kappa_eps mu
+  double tau_min = 0.99;          // fraction to the boundary: tau = max(tau_min, 1 - mu)
+  double bound_push = 1e-2;       // cold: x pushed this far (relative) inside its bounds
+  double warm_bound_push = 1e-6;  // warm start's push (x and multipliers)
+  double kappa_sigma = 1e10;      // bound multipliers kept within [mu / (k s), k mu / s]
+  // Filter line search (Wachter and Biegler 2006, section 2.3; their names and defaults).
+  double gamma_theta = 1e-5, gamma_phi = 1e-8, delta = 1.0, s_theta = 1.1, s_phi = 2.3;
+  double eta_phi = 1e-8, gamma_alpha = 0.05;
+  int max_soc = 4;  // second-order corrections per line search (0: none)
+  // Inertia correction (section 3.1).
+  double delta_w_init = 1e-4, delta_w_min = 1e-20, delta_w_max = 1e40;
+  double kappa_w_minus = 1.0 / 3.0, kappa_w_plus = 8.0, kappa_w_plus_first = 100.0;
+  IpmLinearSolver linear_solver = IpmLinearSolver::riccati;
+  // Wall deadline; none: iterations only.
+  std::optional<std::chrono::steady_clock::time_point> deadline;
+
+  // Empty when valid; otherwise "field: what is wrong" per bad field.
+  std::vector<std::string> validate() const;
+};
+
+enum class IpmStatus {
+  converged,
+  iteration_limit,
+  time_limit,
+  infeasible,          // the line search cannot reduce the infeasibility (no restoration phase yet)
+  restoration_failed,  // the line search failed at a (nearly) feasible point
+  error,               // evaluation error, non-finite values, or no regularisation worked
+};
+const char* to_string(IpmStatus s);
+
+struct IpmIteration {
+  double objective = 0, inf_pr = 0, inf_du = 0, mu = 0;
+  double alpha_pr = 0, alpha_du = 0, delta_w = 0;
+  int ls_trials = 0;
+  bool soc = false;  // accepted a second-order correction
+};
+
+struct IpmResult {
+  IpmStatus status = IpmStatus::error;
+  NlpPoint point;  // x, z_L, z_U, lambda as kkt_error takes them
+  double objective = 0;
+  int iterations = 0;
+  std::vector<IpmIteration> trace;  // one entry per iteration
+};
+
+// The start: primal x (flat, size n), duals when has_duals (else z = 1, lambda from the slack
+// multipliers). `warm` picks the warm options (warm_mu_init, warm_bound_push), as the planners'
+// Ipopt warm start does (apply_options in ipopt_runner.cpp).
+struct IpmStart {
+  std::vector<double> x, z_l, z_u, lambda;
+  bool has_duals = false;
+  bool warm = false;
+};
+
+// Every per-solve buffer: owned by the caller, reused between solves (one per thread).
+struct IpmWorkspace {
+  StageLayout layout;
+  CondensedSystem sys;
+  DenseKktSolver dense;
+  RiccatiKktSolver riccati;
+  // Flat (agent-major) problem data and iterates.
+  std::vector<double> xl, xu, gl, gu, x, zl, zu, y, g, grad, jac, hess, xt, gt;
+  std::vector<int> jr, jc, hr, hc;
+  std::vector<int> free_pos;   // flat variable -> stage-order position (-1: fixed)
+  std::vector<int> eq_pos;     // row -> dynamics row in stage order (-1: inequality)
+  std::vector<int> ineq_rows;  // inequality rows; slack s_i belongs to ineq_rows[i]
+  std::vector<double> s, vl, vu, st;
+  Eigen::VectorXd d, dy, dx_flat, ds, dyd, dzl, dzu, dvl, dvu, sigma_s, rhs_s;
+  std::vector<std::pair<double, double>> filter;
+};
+
+IpmResult ipm_solve(const OcpProblem& problem, const IpmStart& start, const IpmOptions& options,
+                    IpmWorkspace& workspace);
+
+}  // namespace rapid::solver::detail
