@@ -533,8 +533,16 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
       a.t_it.push_back(ipm_s * 1e6 / std::max(1, q.iterations));
       a.ref_t_it.push_back(ref_s * 1e6 / std::max(1, r.iterations));
     }
-    if (list_failures && ref_ok && !ok)
+    if (list_failures && ((ref_ok && !ok) || q.status != sd::IpmStatus::converged)) {
+      json tail = json::array();
+      for (size_t i = q.trace.size() > 3 ? q.trace.size() - 3 : 0; i < q.trace.size(); ++i) {
+        const auto& t = q.trace[i];
+        tail.push_back({t.objective, t.inf_pr, t.inf_du, t.mu, t.alpha_pr, t.alpha_du, t.delta_w,
+                        t.ls_trials});
+      }
       failures.push_back({{"id", e.id},
+                          {"trace_tail", tail},
+                          {"reference_solved", ref_ok},
                           {"status", sd::to_string(q.status)},
                           {"iterations", q.iterations},
                           {"E", k.value},
@@ -542,6 +550,7 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
                           {"stationarity", k.stationarity},
                           {"complementarity", k.complementarity},
                           {"reference_iterations", r.iterations}});
+    }
   }
   auto stats = [](const std::vector<double>& v) {
     return json{{"median", quantile(v, 0.5)}, {"p90", quantile(v, 0.9)}, {"max", quantile(v, 1.0)}};

@@ -11,6 +11,7 @@ namespace rapid::solver::detail {
 namespace {
 constexpr double kInfBound = 1e19;  // Ipopt's nlp_lower/upper_bound_inf
 constexpr double kSMax = 100.0;     // s_max of the scaled optimality error
+constexpr double kTinyStep = 10 * std::numeric_limits<double>::epsilon();
 bool has_lo(double v) {
   return v > -kInfBound;
 }
@@ -584,6 +585,8 @@ IpmResult Solver::run(const IpmStart& start) {
     ls_trials = 0;
     soc_used = false;
     std::vector<double>& st = W.st;
+    // Comparisons of phi allow for its rounding (Ipopt: 10 eps |phi|).
+    const double round = 10 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::abs(phi));
     auto acceptable = [&](double th, double ph, double a, bool* ftype) {
       if (!(th <= theta_max)) return false;
       for (const auto& [fth, fph] : W.filter)
@@ -592,16 +595,25 @@ IpmResult Solver::run(const IpmStart& start) {
           gphi_d < 0 && a * std::pow(-gphi_d, o_.s_phi) > o_.delta * std::pow(theta, o_.s_theta);
       if (theta <= theta_min && switching) {
         *ftype = true;
-        return ph <= phi + o_.eta_phi * a * gphi_d;
+        return ph <= phi + o_.eta_phi * a * gphi_d + round;
       }
       *ftype = false;
-      return th <= (1 - o_.gamma_theta) * theta || ph <= phi - o_.gamma_phi * theta;
+      return th <= (1 - o_.gamma_theta) * theta || ph <= phi - o_.gamma_phi * theta + round;
     };
+    // A step at the level of rounding in x: taken whole, no line search (Ipopt's tiny step).
+    double rel = 0;
+    for (int i = 0; i < n_; ++i)
+      rel = std::max(rel, std::abs(W.dx_flat[i]) / (1 + std::abs(W.x[i])));
+    const bool tiny = rel < kTinyStep && theta <= o_.constraint_tol;
     for (;;) {
       ++ls_trials;
       for (int i = 0; i < n_; ++i) W.xt[i] = W.x[i] + alpha * W.dx_flat[i];
       for (int i = 0; i < mi_; ++i) st[i] = W.s[i] + alpha * W.ds[i];
       const bool ok = eval_at(W.xt, st, &f_t, &th_t, &phi_t);
+      if (ok && tiny) {
+        accepted = f_type = true;
+        break;
+      }
       if (ok && acceptable(th_t, phi_t, alpha, &f_type)) {
         accepted = true;
         break;

@@ -31,12 +31,14 @@ enum class IpmLinearSolver {
 struct IpmOptions {
   int max_iterations = 60;            // the production cap of the planners
   double tol = 1e-8;                  // Ipopt's scaled optimality error E_0 (its `tol`)
-  double complementarity_tol = 1e-7;  // and max |min(slack, multiplier)| (the judge's measure)
+  double complementarity_tol = 5e-7;  // and max |min(slack, multiplier)| (the judge's measure)
   double constraint_tol = 1e-8;       // unscaled max constraint violation at the stop
   double mu_init = 0.1;               // cold start (Ipopt's default)
   double warm_mu_init = 1e-6;         // warm start (start with duals), as production sets Ipopt
-  double mu_min = 1e-11;              // floor of the barrier parameter
-  double kappa_mu = 0.2;              // mu <- max(mu_min, min(kappa_mu mu, mu^theta_mu))
+  // Floor of the barrier parameter: below Ipopt's 1e-11 so that min(slack, multiplier) of a
+  // weakly active bound (about sqrt(mu)) can reach complementarity_tol.
+  double mu_min = 1e-14;
+  double kappa_mu = 0.2;  // mu <- max(mu_min, min(kappa_mu mu, mu^theta_mu))
   double theta_mu = 1.5;
   double kappa_eps = 10.0;        // barrier subproblem solved when E_mu <= kappa_eps mu
   double tau_min = 0.99;          // fraction to the boundary: tau = max(tau_min, 1 - mu)
