@@ -543,6 +543,7 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
       failures.push_back({{"id", e.id},
                           {"trace_tail", tail},
                           {"reference_solved", ref_ok},
+                          {"reference_status", r.status},
                           {"status", sd::to_string(q.status)},
                           {"iterations", q.iterations},
                           {"E", k.value},

@@ -11,6 +11,7 @@ namespace rapid::solver::detail {
 namespace {
 constexpr double kInfBound = 1e19;  // Ipopt's nlp_lower/upper_bound_inf
 constexpr double kSMax = 100.0;     // s_max of the scaled optimality error
+constexpr double kKappaSoc = 0.99;  // corrections go on while theta falls by this factor
 constexpr double kTinyStep = 10 * std::numeric_limits<double>::epsilon();
 bool has_lo(double v) {
   return v > -kInfBound;
@@ -112,6 +113,10 @@ class Solver {
   std::vector<int> var_time_;
   std::vector<int> row_ptr_, row_idx_;  // inequality rows' Jacobian entries (CSR over ineq index)
   std::vector<double> rd_, rs_;         // d(x) - s and the slack stationarity with mu
+  struct Kept {  // the step before second-order corrections
+    Eigen::VectorXd dx, ds, dy, dzl, dzu, dvl, dvu, b, e;
+    std::vector<double> rd;
+  } keep_;
 };
 
 bool Solver::setup(const IpmStart& start) {
@@ -510,50 +515,55 @@ IpmResult Solver::run(const IpmStart& start) {
         ds[i] = jd;
       }
     };
-    recover(W.dx_flat, W.ds);
-    W.dyd.resize(m_);
-    // The system's multiplier unknowns are steps (b holds J^T y).
-    for (int j = 0; j < m_; ++j)
-      if (W.eq_pos[j] >= 0) W.dyd[j] = W.dy[W.eq_pos[j]];
-    for (int i = 0; i < mi_; ++i) {
-      const int j = W.ineq_rows[i];
-      W.dyd[j] = W.sigma_s[i] * W.ds[i] + rs_[i];
-    }
-    W.dzl.setZero(n_);
-    W.dzu.setZero(n_);
+    auto parts = [&](double& amax, double& az) {
+      recover(W.dx_flat, W.ds);
+      W.dyd.resize(m_);
+      // The system's multiplier unknowns are steps (b holds J^T y).
+      for (int j = 0; j < m_; ++j)
+        if (W.eq_pos[j] >= 0) W.dyd[j] = W.dy[W.eq_pos[j]];
+      for (int i = 0; i < mi_; ++i) {
+        const int j = W.ineq_rows[i];
+        W.dyd[j] = W.sigma_s[i] * W.ds[i] + rs_[i];
+      }
+      W.dzl.setZero(n_);
+      W.dzu.setZero(n_);
+      amax = 1.0;
+      az = 1.0;
+      for (int i = 0; i < n_; ++i) {
+        if (W.free_pos[i] < 0) continue;
+        const double dxi = W.dx_flat[i];
+        if (has_lo(W.xl[i])) {
+          const double sl_i = W.x[i] - W.xl[i];
+          W.dzl[i] = (mu_ - W.zl[i] * sl_i - W.zl[i] * dxi) / sl_i;
+          if (dxi < 0) amax = std::min(amax, -tau * sl_i / dxi);
+          if (W.dzl[i] < 0) az = std::min(az, -tau * W.zl[i] / W.dzl[i]);
+        }
+        if (has_hi(W.xu[i])) {
+          const double su_i = W.xu[i] - W.x[i];
+          W.dzu[i] = (mu_ - W.zu[i] * su_i + W.zu[i] * dxi) / su_i;
+          if (dxi > 0) amax = std::min(amax, tau * su_i / dxi);
+          if (W.dzu[i] < 0) az = std::min(az, -tau * W.zu[i] / W.dzu[i]);
+        }
+      }
+      W.dvl.setZero(mi_);
+      W.dvu.setZero(mi_);
+      for (int i = 0; i < mi_; ++i) {
+        const int j = W.ineq_rows[i];
+        const double dsi = W.ds[i];
+        if (has_lo(W.gl[j])) {
+          W.dvl[i] = (mu_ - W.vl[i] * sl[i] - W.vl[i] * dsi) / sl[i];
+          if (dsi < 0) amax = std::min(amax, -tau * sl[i] / dsi);
+          if (W.dvl[i] < 0) az = std::min(az, -tau * W.vl[i] / W.dvl[i]);
+        }
+        if (has_hi(W.gu[j])) {
+          W.dvu[i] = (mu_ - W.vu[i] * su[i] + W.vu[i] * dsi) / su[i];
+          if (dsi > 0) amax = std::min(amax, tau * su[i] / dsi);
+          if (W.dvu[i] < 0) az = std::min(az, -tau * W.vu[i] / W.dvu[i]);
+        }
+      }
+    };
     double amax = 1.0, az = 1.0;
-    for (int i = 0; i < n_; ++i) {
-      if (W.free_pos[i] < 0) continue;
-      const double dxi = W.dx_flat[i];
-      if (has_lo(W.xl[i])) {
-        const double sl_i = W.x[i] - W.xl[i];
-        W.dzl[i] = (mu_ - W.zl[i] * sl_i - W.zl[i] * dxi) / sl_i;
-        if (dxi < 0) amax = std::min(amax, -tau * sl_i / dxi);
-        if (W.dzl[i] < 0) az = std::min(az, -tau * W.zl[i] / W.dzl[i]);
-      }
-      if (has_hi(W.xu[i])) {
-        const double su_i = W.xu[i] - W.x[i];
-        W.dzu[i] = (mu_ - W.zu[i] * su_i + W.zu[i] * dxi) / su_i;
-        if (dxi > 0) amax = std::min(amax, tau * su_i / dxi);
-        if (W.dzu[i] < 0) az = std::min(az, -tau * W.zu[i] / W.dzu[i]);
-      }
-    }
-    W.dvl.setZero(mi_);
-    W.dvu.setZero(mi_);
-    for (int i = 0; i < mi_; ++i) {
-      const int j = W.ineq_rows[i];
-      const double dsi = W.ds[i];
-      if (has_lo(W.gl[j])) {
-        W.dvl[i] = (mu_ - W.vl[i] * sl[i] - W.vl[i] * dsi) / sl[i];
-        if (dsi < 0) amax = std::min(amax, -tau * sl[i] / dsi);
-        if (W.dvl[i] < 0) az = std::min(az, -tau * W.vl[i] / W.dvl[i]);
-      }
-      if (has_hi(W.gu[j])) {
-        W.dvu[i] = (mu_ - W.vu[i] * su[i] + W.vu[i] * dsi) / su[i];
-        if (dsi > 0) amax = std::min(amax, tau * su[i] / dsi);
-        if (W.dvu[i] < 0) az = std::min(az, -tau * W.vu[i] / W.dvu[i]);
-      }
-    }
+    parts(amax, az);
 
     // Filter line search (backtracking; second-order corrections on the first trial).
     phi = barrier_phi(f, W.x, W.s);
@@ -617,6 +627,68 @@ IpmResult Solver::run(const IpmStart& start) {
       if (ok && acceptable(th_t, phi_t, alpha, &f_type)) {
         accepted = true;
         break;
+      }
+      if (ls_trials == 1 && o_.max_soc > 0 && ok && th_t >= theta) {
+        // Second-order corrections: the constraint part of the right-hand side becomes
+        // c_soc = alpha c(x) + c(x_trial), accumulated (Wachter and Biegler 2006, section 2.4).
+        keep_.dx = W.dx_flat;
+        keep_.ds = W.ds;
+        keep_.dy = W.dyd;
+        keep_.dzl = W.dzl;
+        keep_.dzu = W.dzu;
+        keep_.dvl = W.dvl;
+        keep_.dvu = W.dvu;
+        keep_.b = S.b;
+        keep_.e = S.e;
+        keep_.rd = rd_;
+        double a_soc = alpha, th_old = theta;
+        for (int p = 0; p < o_.max_soc && !accepted; ++p) {
+          for (int j = 0; j < m_; ++j)
+            if (W.eq_pos[j] >= 0) S.e[W.eq_pos[j]] = a_soc * S.e[W.eq_pos[j]] - (W.gt[j] - W.gl[j]);
+          for (int i = 0; i < mi_; ++i) {
+            rd_[i] = a_soc * rd_[i] + (W.gt[W.ineq_rows[i]] - st[i]);
+          }
+          S.b = keep_.b;
+          for (int i = 0; i < mi_; ++i) {
+            const double w = W.sigma_s[i] * (rd_[i] - keep_.rd[i]);
+            for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q)
+              S.b[W.free_pos[W.jc[row_idx_[q]]]] -= W.jac[row_idx_[q]] * w;
+          }
+          const bool solved = o_.linear_solver == IpmLinearSolver::dense
+                                  ? W.dense.solve(L, S, delta_w_, W.d, W.dy)
+                                  : W.riccati.solve(L, S, delta_w_, W.d, W.dy);
+          if (!solved) break;
+          double am = 1, azs = 1;
+          parts(am, azs);
+          ++ls_trials;
+          for (int i = 0; i < n_; ++i) W.xt[i] = W.x[i] + am * W.dx_flat[i];
+          for (int i = 0; i < mi_; ++i) st[i] = W.s[i] + am * W.ds[i];
+          double f_s = 0, th_s = 0, phi_s = 0;
+          if (!eval_at(W.xt, st, &f_s, &th_s, &phi_s)) break;
+          if (acceptable(th_s, phi_s, alpha, &f_type)) {
+            accepted = soc_used = true;
+            alpha = am;
+            az = azs;
+            f_t = f_s;
+            th_t = th_s;
+            phi_t = phi_s;
+            break;
+          }
+          if (th_s > kKappaSoc * th_old) break;
+          th_old = th_s;
+          a_soc = am;
+        }
+        if (accepted) break;
+        W.dx_flat = keep_.dx;
+        W.ds = keep_.ds;
+        W.dyd = keep_.dy;
+        W.dzl = keep_.dzl;
+        W.dzu = keep_.dzu;
+        W.dvl = keep_.dvl;
+        W.dvu = keep_.dvu;
+        S.b = keep_.b;
+        S.e = keep_.e;
+        rd_ = keep_.rd;
       }
       alpha *= 0.5;
       if (alpha < alpha_min) break;
