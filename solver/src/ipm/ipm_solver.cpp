@@ -9,9 +9,11 @@
 namespace rapid::solver::detail {
 
 namespace {
-constexpr double kInfBound = 1e19;  // Ipopt's nlp_lower/upper_bound_inf
-constexpr double kSMax = 100.0;     // s_max of the scaled optimality error
-constexpr double kKappaSoc = 0.99;  // corrections go on while theta falls by this factor
+constexpr double kInfBound = 1e19;            // Ipopt's nlp_lower/upper_bound_inf
+constexpr double kSMax = 100.0;               // s_max of the scaled optimality error
+constexpr double kKappaSoc = 0.99;            // corrections go on while theta falls by this factor
+constexpr double kRestorationProximal = 1.0;  // weight of |dx|^2 in the restoration step
+constexpr int kMaxRestorationSteps = 30;
 constexpr double kTinyStep = 10 * std::numeric_limits<double>::epsilon();
 bool has_lo(double v) {
   return v > -kInfBound;
@@ -113,7 +115,7 @@ class Solver {
   std::vector<int> var_time_;
   std::vector<int> row_ptr_, row_idx_;  // inequality rows' Jacobian entries (CSR over ineq index)
   std::vector<double> rd_, rs_;         // d(x) - s and the slack stationarity with mu
-  struct Kept {  // the step before second-order corrections
+  struct Kept {                         // the step before second-order corrections
     Eigen::VectorXd dx, ds, dy, dzl, dzu, dvl, dvu, b, e;
     std::vector<double> rd;
   } keep_;
@@ -346,6 +348,35 @@ IpmResult Solver::run(const IpmStart& start) {
   double alpha_pr = 0, alpha_du = 0;
   int ls_trials = 0;
   bool soc_used = false;
+  // z, v after a step with dual step length az, kept within kappa_sigma of mu / slack.
+  auto update_bound_multipliers = [&](double az) {
+    for (int i = 0; i < n_; ++i) {
+      if (W.free_pos[i] < 0) continue;
+      if (has_lo(W.xl[i])) {
+        const double s_i = W.x[i] - W.xl[i];
+        W.zl[i] = std::clamp(W.zl[i] + az * W.dzl[i], mu_ / (o_.kappa_sigma * s_i),
+                             o_.kappa_sigma * mu_ / s_i);
+      }
+      if (has_hi(W.xu[i])) {
+        const double s_i = W.xu[i] - W.x[i];
+        W.zu[i] = std::clamp(W.zu[i] + az * W.dzu[i], mu_ / (o_.kappa_sigma * s_i),
+                             o_.kappa_sigma * mu_ / s_i);
+      }
+    }
+    for (int i = 0; i < mi_; ++i) {
+      const int j = W.ineq_rows[i];
+      if (has_lo(W.gl[j])) {
+        const double s_i = W.s[i] - W.gl[j];
+        W.vl[i] = std::clamp(W.vl[i] + az * W.dvl[i], mu_ / (o_.kappa_sigma * s_i),
+                             o_.kappa_sigma * mu_ / s_i);
+      }
+      if (has_hi(W.gu[j])) {
+        const double s_i = W.gu[j] - W.s[i];
+        W.vu[i] = std::clamp(W.vu[i] + az * W.dvu[i], mu_ / (o_.kappa_sigma * s_i),
+                             o_.kappa_sigma * mu_ / s_i);
+      }
+    }
+  };
   res.status = IpmStatus::iteration_limit;
   for (;;) {
     // Derivatives and the optimality errors at the current point.
@@ -439,65 +470,70 @@ IpmResult Solver::run(const IpmStart& start) {
       res.status = IpmStatus::error;
       break;
     }
-    S.H.setZero(nf_, nf_);
-    S.J.setZero(L.m, nf_);
-    S.b.setZero(nf_);
-    S.e.setZero(L.m);
-    for (int e = 0; e < nnz_h_; ++e) {
-      const int a = W.free_pos[W.hr[e]], c = W.free_pos[W.hc[e]];
-      if (a < 0 || c < 0) continue;
-      S.H(a, c) += W.hess[e];
-      if (a != c) S.H(c, a) += W.hess[e];
-    }
-    for (int e = 0; e < nnz_j_; ++e) {
-      const int r = W.eq_pos[W.jr[e]], c = W.free_pos[W.jc[e]];
-      if (r >= 0 && c >= 0) S.J(r, c) += W.jac[e];
-    }
-    for (int i = 0; i < n_; ++i) {
-      const int a = W.free_pos[i];
-      if (a < 0) continue;
-      double sig = 0, gb = gphi_x[i];
-      if (has_lo(W.xl[i])) {
-        sig += W.zl[i] / (W.x[i] - W.xl[i]);
-        gb -= mu_ / (W.x[i] - W.xl[i]);
+    // The condensed system at the current point; `resto`: the restoration phase's (no
+    // objective: min of a proximal term and the barrier subject to the linearised rows).
+    auto assemble = [&](bool resto) {
+      S.H.setZero(nf_, nf_);
+      S.J.setZero(L.m, nf_);
+      S.b.setZero(nf_);
+      S.e.setZero(L.m);
+      for (int e = 0; e < (resto ? 0 : nnz_h_); ++e) {
+        const int a = W.free_pos[W.hr[e]], c = W.free_pos[W.hc[e]];
+        if (a < 0 || c < 0) continue;
+        S.H(a, c) += W.hess[e];
+        if (a != c) S.H(c, a) += W.hess[e];
       }
-      if (has_hi(W.xu[i])) {
-        sig += W.zu[i] / (W.xu[i] - W.x[i]);
-        gb += mu_ / (W.xu[i] - W.x[i]);
+      for (int e = 0; e < nnz_j_; ++e) {
+        const int r = W.eq_pos[W.jr[e]], c = W.free_pos[W.jc[e]];
+        if (r >= 0 && c >= 0) S.J(r, c) += W.jac[e];
       }
-      S.H(a, a) += sig;
-      S.b[a] = -gb;
-    }
-    W.sigma_s.resize(mi_);
-    for (int i = 0; i < mi_; ++i) {
-      const int j = W.ineq_rows[i];
-      double sig = 0, gs = -W.y[j];
-      if (has_lo(W.gl[j])) {
-        sl[i] = W.s[i] - W.gl[j];
-        sig += W.vl[i] / sl[i];
-        gs -= mu_ / sl[i];
+      for (int i = 0; i < n_; ++i) {
+        const int a = W.free_pos[i];
+        if (a < 0) continue;
+        double sig = resto ? kRestorationProximal : 0, gb = resto ? 0 : gphi_x[i];
+        if (has_lo(W.xl[i])) {
+          sig += W.zl[i] / (W.x[i] - W.xl[i]);
+          gb -= mu_ / (W.x[i] - W.xl[i]);
+        }
+        if (has_hi(W.xu[i])) {
+          sig += W.zu[i] / (W.xu[i] - W.x[i]);
+          gb += mu_ / (W.xu[i] - W.x[i]);
+        }
+        S.H(a, a) += sig;
+        S.b[a] = -gb;
       }
-      if (has_hi(W.gu[j])) {
-        su[i] = W.gu[j] - W.s[i];
-        sig += W.vu[i] / su[i];
-        gs += mu_ / su[i];
-      }
-      W.sigma_s[i] = sig;
-      rs_[i] = gs;
-      rd_[i] = W.g[j] - W.s[i];
-      const double w = sig * rd_[i] + gs;
-      for (int p = row_ptr_[i]; p < row_ptr_[i + 1]; ++p) {
-        const int ea = row_idx_[p];
-        const int a = W.free_pos[W.jc[ea]];
-        S.b[a] -= W.jac[ea] * w;
-        for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) {
-          const int eb = row_idx_[q];
-          S.H(a, W.free_pos[W.jc[eb]]) += sig * W.jac[ea] * W.jac[eb];
+      W.sigma_s.resize(mi_);
+      for (int i = 0; i < mi_; ++i) {
+        const int j = W.ineq_rows[i];
+        double sig = 0, gs = resto ? 0 : -W.y[j];
+        if (has_lo(W.gl[j])) {
+          sl[i] = W.s[i] - W.gl[j];
+          sig += W.vl[i] / sl[i];
+          gs -= mu_ / sl[i];
+        }
+        if (has_hi(W.gu[j])) {
+          su[i] = W.gu[j] - W.s[i];
+          sig += W.vu[i] / su[i];
+          gs += mu_ / su[i];
+        }
+        W.sigma_s[i] = sig;
+        rs_[i] = gs;
+        rd_[i] = W.g[j] - W.s[i];
+        const double w = sig * rd_[i] + gs;
+        for (int p = row_ptr_[i]; p < row_ptr_[i + 1]; ++p) {
+          const int ea = row_idx_[p];
+          const int a = W.free_pos[W.jc[ea]];
+          S.b[a] -= W.jac[ea] * w;
+          for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) {
+            const int eb = row_idx_[q];
+            S.H(a, W.free_pos[W.jc[eb]]) += sig * W.jac[ea] * W.jac[eb];
+          }
         }
       }
-    }
-    for (int j = 0; j < m_; ++j)
-      if (W.eq_pos[j] >= 0) S.e[W.eq_pos[j]] = -(W.g[j] - W.gl[j]);
+      for (int j = 0; j < m_; ++j)
+        if (W.eq_pos[j] >= 0) S.e[W.eq_pos[j]] = -(W.g[j] - W.gl[j]);
+    };
+    assemble(false);
     if (!factor_solve()) {
       res.status = IpmStatus::error;
       break;
@@ -693,9 +729,74 @@ IpmResult Solver::run(const IpmStart& start) {
       alpha *= 0.5;
       if (alpha < alpha_min) break;
     }
+    if (!accepted && theta > o_.constraint_tol) {
+      // Restoration (a simple one, not Ipopt's): steps that satisfy the linearised rows with the
+      // smallest proximal-plus-barrier change, backtracked on theta alone, until the point is
+      // acceptable to the filter against where the line search failed.
+      const double theta_r = theta, phi_r = phi;
+      W.filter.push_back({(1 - o_.gamma_theta) * theta_r, phi_r - o_.gamma_phi * theta_r});
+      // The bound multipliers restart on the central path (z = mu / slack): every bound then
+      // weighs in the step by how close it is.
+      for (int i = 0; i < n_; ++i) {
+        if (W.free_pos[i] < 0) continue;
+        if (has_lo(W.xl[i])) W.zl[i] = mu_ / (W.x[i] - W.xl[i]);
+        if (has_hi(W.xu[i])) W.zu[i] = mu_ / (W.xu[i] - W.x[i]);
+      }
+      for (int i = 0; i < mi_; ++i) {
+        const int j = W.ineq_rows[i];
+        if (has_lo(W.gl[j])) W.vl[i] = mu_ / (W.s[i] - W.gl[j]);
+        if (has_hi(W.gu[j])) W.vu[i] = mu_ / (W.gu[j] - W.s[i]);
+      }
+      bool back = false, stuck = false;
+      for (int r = 0; r < kMaxRestorationSteps && iter < o_.max_iterations && !back && !stuck;
+           ++r) {
+        assemble(true);
+        const bool solved = o_.linear_solver == IpmLinearSolver::dense
+                                ? W.dense.solve(L, S, 0.0, W.d, W.dy)
+                                : W.riccati.solve(L, S, 0.0, W.d, W.dy);
+        double am = 1, azr = 1;
+        parts(am, azr);
+        double a = am;
+        stuck = true;
+        while (a > 1e-10) {
+          for (int i = 0; i < n_; ++i) W.xt[i] = W.x[i] + a * W.dx_flat[i];
+          for (int i = 0; i < mi_; ++i) st[i] = W.s[i] + a * W.ds[i];
+          if (eval_at(W.xt, st, &f_t, &th_t, &phi_t) && th_t <= (1 - o_.gamma_theta) * theta) {
+            stuck = false;
+            break;
+          }
+          a *= 0.5;
+        }
+        if (stuck) break;
+        W.x.swap(W.xt);
+        W.s.swap(st);
+        W.g = W.gt;
+        f = f_t;
+        theta = th_t;
+        update_bound_multipliers(azr);
+        ++iter;
+        IpmIteration it;
+        it.objective = f;
+        it.inf_pr = theta;
+        it.mu = mu_;
+        it.alpha_pr = a;
+        it.alpha_du = azr;
+        it.restoration = true;
+        res.trace.push_back(it);
+        if (!nlp_.eval_jac_g(n_, W.x.data(), false, m_, nnz_j_, nullptr, nullptr, W.jac.data()))
+          break;
+        phi_t = barrier_phi(f, W.x, W.s);
+        bool in_filter = false;
+        for (const auto& [fth, fph] : W.filter)
+          if (theta >= fth && phi_t >= fph) in_filter = true;
+        back = !in_filter && theta <= 0.9 * theta_r;
+      }
+      if (back) continue;
+      res.status = iter >= o_.max_iterations ? IpmStatus::iteration_limit : IpmStatus::infeasible;
+      break;
+    }
     if (!accepted) {
-      res.status =
-          theta > o_.constraint_tol ? IpmStatus::infeasible : IpmStatus::restoration_failed;
+      res.status = IpmStatus::restoration_failed;
       break;
     }
     if (!f_type) W.filter.push_back({(1 - o_.gamma_theta) * theta, phi - o_.gamma_phi * theta});
@@ -708,32 +809,7 @@ IpmResult Solver::run(const IpmStart& start) {
     f = f_t;
     theta = th_t;
     for (int j = 0; j < m_; ++j) W.y[j] += alpha * W.dyd[j];
-    for (int i = 0; i < n_; ++i) {
-      if (W.free_pos[i] < 0) continue;
-      if (has_lo(W.xl[i])) {
-        const double s_i = W.x[i] - W.xl[i];
-        W.zl[i] = std::clamp(W.zl[i] + az * W.dzl[i], mu_ / (o_.kappa_sigma * s_i),
-                             o_.kappa_sigma * mu_ / s_i);
-      }
-      if (has_hi(W.xu[i])) {
-        const double s_i = W.xu[i] - W.x[i];
-        W.zu[i] = std::clamp(W.zu[i] + az * W.dzu[i], mu_ / (o_.kappa_sigma * s_i),
-                             o_.kappa_sigma * mu_ / s_i);
-      }
-    }
-    for (int i = 0; i < mi_; ++i) {
-      const int j = W.ineq_rows[i];
-      if (has_lo(W.gl[j])) {
-        const double s_i = W.s[i] - W.gl[j];
-        W.vl[i] = std::clamp(W.vl[i] + az * W.dvl[i], mu_ / (o_.kappa_sigma * s_i),
-                             o_.kappa_sigma * mu_ / s_i);
-      }
-      if (has_hi(W.gu[j])) {
-        const double s_i = W.gu[j] - W.s[i];
-        W.vu[i] = std::clamp(W.vu[i] + az * W.dvu[i], mu_ / (o_.kappa_sigma * s_i),
-                             o_.kappa_sigma * mu_ / s_i);
-      }
-    }
+    update_bound_multipliers(az);
     ++iter;
   }
   res.iterations = iter;

@@ -74,7 +74,8 @@ struct IpmIteration {
   double objective = 0, inf_pr = 0, inf_du = 0, mu = 0;
   double alpha_pr = 0, alpha_du = 0, delta_w = 0;
   int ls_trials = 0;
-  bool soc = false;  // accepted a second-order correction
+  bool soc = false;          // accepted a second-order correction
+  bool restoration = false;  // a restoration step (inf_pr: theta, the 1-norm)
 };
 
 struct IpmResult {
