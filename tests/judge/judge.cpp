@@ -471,7 +471,7 @@ int check(const std::string& folder, int every, int max_iterations, double tol,
 // Our interior-point solver (solver/src/ipm) from each recorded start at the problem's own
 // (production) iteration cap, beside the reference, solve by solve (interleaved: the same load).
 int check_ipm(const std::string& folder, int every, int max_iterations, double tol,
-              bool list_failures, const std::string& linear) {
+              bool list_failures, const std::string& linear, bool warm_check) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   auto corpus = io::load_corpus(folder, every);
@@ -488,6 +488,8 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
     int same = 0, better = 0, worse = 0;
     std::map<std::string, int> statuses;
     std::vector<double> it, ref_it, t, ref_t, t_it, ref_t_it;
+    int warm_checked = 0, warm_ok = 0;
+    std::vector<double> warm_it, warm_moved;
   };
   std::map<std::string, Acc> by;
   json failures = json::array();
@@ -508,6 +510,19 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
     for (double v : r.point.z_l) scale += std::abs(v);
     for (double v : r.point.z_u) scale += std::abs(v);
     const double df = q.objective - r.objective;
+    // Acceptance check of issue 14: Ipopt warm-started at our point stops within 5 iterations
+    // without moving more than 1e-5.
+    int ws_iterations = -1;
+    double ws_moved = 0;
+    if (ok && warm_check) {
+      io::CorpusEntry w = e;
+      w.start = q.point;
+      w.has_duals = w.warm = true;
+      const io::ReferenceResult rw = io::reference_solve(w, runner, max_iterations, tol);
+      ws_iterations = rw.iterations;
+      for (size_t i = 0; i < q.point.x.size(); ++i)
+        ws_moved = std::max(ws_moved, std::abs(rw.point.x[i] - q.point.x[i]));
+    }
     std::vector<std::string> labels = e.labels;
     labels.push_back("all");
     for (const auto& l : labels) {
@@ -517,6 +532,12 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
       a.ipm_solved += ok;
       a.ipm_solved_where_ref += ok && ref_ok;
       a.converged += q.status == sd::IpmStatus::converged;
+      if (ws_iterations >= 0) {
+        ++a.warm_checked;
+        a.warm_ok += ws_iterations <= 5 && ws_moved <= 1e-5;
+        a.warm_it.push_back(ws_iterations);
+        a.warm_moved.push_back(ws_moved);
+      }
       ++a.statuses[sd::to_string(q.status)];
       if (ok && ref_ok) {
         if (std::abs(df) <= 1e-6 * scale)
@@ -571,6 +592,11 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
                             {"reference_ms_per_solve", stats(a.ref_t)},
                             {"ipm_us_per_iteration", stats(a.t_it)},
                             {"reference_us_per_iteration", stats(a.ref_t_it)}};
+    if (warm_check)
+      out["categories"][l]["ipopt_from_ipm"] = {{"checked", a.warm_checked},
+                                                {"within_5_iterations_and_1e-5", a.warm_ok},
+                                                {"iterations", stats(a.warm_it)},
+                                                {"moved", stats(a.warm_moved)}};
   }
   out["every"] = every;
   out["linear_solver"] = linear;
@@ -605,8 +631,13 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"ipopt", "ipm"}));
   chk->add_option("--linear", linear, "ipm's factorisation: riccati or dense")
       ->check(CLI::IsMember({"riccati", "dense"}));
+  bool warm_check = false;
+  chk->add_flag("--ipopt-from-ipm", warm_check,
+                "with --solver ipm: Ipopt warm-started at each of ipm's solved points (iterations, "
+                "how far it moves)");
   CLI11_PARSE(app, argc, argv);
   if (rec->parsed()) return record(out, kidney, quick);
-  if (solver == "ipm") return check_ipm(folder, every, max_iterations, tol, failures, linear);
+  if (solver == "ipm")
+    return check_ipm(folder, every, max_iterations, tol, failures, linear, warm_check);
   return check(folder, every, max_iterations, tol, failures);
 }
