@@ -570,6 +570,10 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
                           {"E", k.value},
                           {"violation", k.constraint_violation},
                           {"stationarity", k.stationarity},
+                          {"stationarity_at", k.stationarity_at},
+                          {"violation_at", k.violation_at},
+                          {"complementarity_at", k.complementarity_at},
+                          {"n", q.point.x.size()},
                           {"complementarity", k.complementarity},
                           {"reference_iterations", r.iterations}});
     }

@@ -72,6 +72,7 @@ std::vector<std::string> IpmOptions::validate() const {
   if (!(warm_bound_push > 0 && warm_bound_push < 0.5))
     e.push_back("warm_bound_push: must be in (0, 0.5)");
   if (!(kappa_sigma >= 1)) e.push_back("kappa_sigma: must be >= 1");
+  if (!(bound_relax >= 0 && bound_relax < 1e-4)) e.push_back("bound_relax: must be in [0, 1e-4)");
   if (!(gamma_theta > 0 && gamma_theta < 1)) e.push_back("gamma_theta: must be in (0, 1)");
   if (!(gamma_phi > 0 && gamma_phi < 1)) e.push_back("gamma_phi: must be in (0, 1)");
   if (!(eta_phi > 0 && eta_phi < 0.5)) e.push_back("eta_phi: must be in (0, 0.5)");
@@ -140,6 +141,16 @@ bool Solver::setup(const IpmStart& start) {
   W.gl.resize(m_);
   W.gu.resize(m_);
   nlp_.get_bounds_info(n_, W.xl.data(), W.xu.data(), m_, W.gl.data(), W.gu.data());
+  // Ipopt's bound_relax_factor: every finite one-sided bound moves out by a relative
+  // bound_relax, so bounds that are active together (a box bound and the speed row) are not
+  // degenerate in the barrier; fixed variables and equality rows are not relaxed.
+  auto relax = [&](double& lo, double& hi) {
+    if (lo == hi) return;
+    if (has_lo(lo)) lo -= o_.bound_relax * std::max(1.0, std::abs(lo));
+    if (has_hi(hi)) hi += o_.bound_relax * std::max(1.0, std::abs(hi));
+  };
+  for (int i = 0; i < n_; ++i) relax(W.xl[i], W.xu[i]);
+  for (int j = 0; j < m_; ++j) relax(W.gl[j], W.gu[j]);
   W.jr.resize(nnz_j_);
   W.jc.resize(nnz_j_);
   W.jac.resize(nnz_j_);

@@ -45,6 +45,9 @@ struct IpmOptions {
   double bound_push = 1e-2;       // cold: x pushed this far (relative) inside its bounds
   double warm_bound_push = 1e-6;  // warm start's push (x and multipliers)
   double kappa_sigma = 1e10;      // bound multipliers kept within [mu / (k s), k mu / s]
+  // Finite bounds of variables and inequality rows relaxed by this (relative), as Ipopt's
+  // bound_relax_factor: the point may then be outside a bound by about that much.
+  double bound_relax = 1e-8;
   // Filter line search (Wachter and Biegler 2006, section 2.3; their names and defaults).
   double gamma_theta = 1e-5, gamma_phi = 1e-8, delta = 1.0, s_theta = 1.1, s_phi = 2.3;
   double eta_phi = 1e-8, gamma_alpha = 0.05;
