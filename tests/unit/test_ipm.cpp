@@ -4,6 +4,7 @@
 // from several categories are solved to the judge's tolerance from their recorded starts.
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <random>
 #include <set>
 
@@ -40,24 +41,17 @@ void random_system(std::mt19937& rng, StageLayout& L, CondensedSystem& s, double
   }
   L.n = pos;
   L.m = row;
-  s.H.setZero(L.n, L.n);
-  s.J.setZero(L.m, L.n);
+  s.set_zero(L);
   for (int t = 0; t <= T; ++t) {
     const int k = L.nx[t] + L.nu[t];
     Eigen::MatrixXd M(k, k);
     for (int i = 0; i < k; ++i)
       for (int j = 0; j < k; ++j) M(i, j) = N(rng);
-    s.H.block(L.offset[t], L.offset[t], k, k) =
-        M * M.transpose() + shift * Eigen::MatrixXd::Identity(k, k);
-    if (t < T) {
-      for (int i = 0; i < L.nx[t + 1]; ++i) {
-        for (int j = 0; j < k; ++j) s.J(L.row[t] + i, L.offset[t] + j) = N(rng);
-        s.J(L.row[t] + i, L.offset[t + 1] + i) = 1.0;
-      }
-    }
+    s.H[t] = M * M.transpose() + shift * Eigen::MatrixXd::Identity(k, k);
+    if (t < T)
+      for (int i = 0; i < L.nx[t + 1]; ++i)
+        for (int j = 0; j < k; ++j) s.AB[t](i, j) = N(rng);
   }
-  s.b.resize(L.n);
-  s.e.resize(L.m);
   for (int i = 0; i < L.n; ++i) s.b[i] = N(rng);
   for (int i = 0; i < L.m; ++i) s.e[i] = N(rng);
 }
@@ -78,8 +72,15 @@ TEST_CASE("ipm: the Riccati recursion and the dense null-space solve give the sa
     CHECK((d1 - d2).norm() <= 1e-9 * (1 + d1.norm()));
     CHECK((y1 - y2).norm() <= 1e-9 * (1 + y1.norm()));
     // And it is the solution.
-    CHECK((s.H * d2 + s.J.transpose() * y2 - s.b).norm() <= 1e-9 * (1 + s.b.norm() + y2.norm()));
-    CHECK((s.J * d2 - s.e).norm() <= 1e-9 * (1 + s.e.norm()));
+    const Eigen::MatrixXd H = s.dense_H(L), J = s.dense_J(L);
+    CHECK((H * d2 + J.transpose() * y2 - s.b).norm() <= 1e-9 * (1 + s.b.norm() + y2.norm()));
+    CHECK((J * d2 - s.e).norm() <= 1e-9 * (1 + s.e.norm()));
+    // A second right-hand side through the same factorisation.
+    for (int i = 0; i < L.n; ++i) s.b[i] = std::sin(i + trial);
+    REQUIRE(dense.substitute(L, s, d1, y1));
+    REQUIRE(riccati.substitute(L, s, d2, y2));
+    CHECK((d1 - d2).norm() <= 1e-9 * (1 + d1.norm()));
+    CHECK((H * d2 + J.transpose() * y2 - s.b).norm() <= 1e-9 * (1 + s.b.norm() + y2.norm()));
   }
 }
 
@@ -91,8 +92,7 @@ TEST_CASE("ipm: an indefinite reduced Hessian fails both factorisations until re
   CondensedSystem s;
   random_system(rng, L, s, 0.0);
   // A strongly negative direction in a control of stage 2: the reduced Hessian is indefinite.
-  const int u = L.offset[2] + L.nx[2];
-  s.H(u, u) -= 1e3;
+  s.H[2](L.nx[2], L.nx[2]) -= 1e3;
   Eigen::VectorXd d1, y1, d2, y2;
   CHECK_FALSE(dense.solve(L, s, 0.0, d1, y1));
   CHECK_FALSE(riccati.solve(L, s, 0.0, d2, y2));

@@ -25,11 +25,16 @@ struct StageLayout {
   int n = 0, m = 0;                 // unknowns, equality rows
 };
 
+// The system by stage blocks (no n x n storage): H's stage blocks and J's stage rows on v_t.
 struct CondensedSystem {
-  Eigen::MatrixXd H;  // n x n, symmetric (both triangles), stage order
-  Eigen::MatrixXd J;  // m x n
-  Eigen::VectorXd b;  // n
-  Eigen::VectorXd e;  // m
+  std::vector<Eigen::MatrixXd> H;   // t = 0..T: (nx_t + nu_t) square, symmetric (both triangles)
+  std::vector<Eigen::MatrixXd> AB;  // t = 0..T-1: nx_{t+1} x (nx_t + nu_t), = -[A_t B_t]
+  Eigen::VectorXd b;                // n
+  Eigen::VectorXd e;                // m
+  void set_zero(const StageLayout& L);  // sizes from L, all zero
+  // The whole matrices (the dense reference, tests).
+  Eigen::MatrixXd dense_H(const StageLayout& L) const;
+  Eigen::MatrixXd dense_J(const StageLayout& L) const;
 };
 
 // The reference: x = states are eliminated through J's (invertible) state columns, the reduced
@@ -37,12 +42,19 @@ struct CondensedSystem {
 class DenseKktSolver {
  public:
   // False when the reduced Hessian of H + delta_w I is not positive definite.
+  bool factor(const StageLayout& L, const CondensedSystem& s, double delta_w);
+  // With the last factor(): the step for s.b, s.e.
+  bool substitute(const StageLayout& L, const CondensedSystem& s, Eigen::VectorXd& d,
+                  Eigen::VectorXd& y);
   bool solve(const StageLayout& L, const CondensedSystem& s, double delta_w, Eigen::VectorXd& d,
-             Eigen::VectorXd& y);
+             Eigen::VectorXd& y) {
+    return factor(L, s, delta_w) && substitute(L, s, d, y);
+  }
 
  private:
   std::vector<int> xs_, us_;
-  Eigen::MatrixXd Jx_, Ju_, Z_, HZ_, R_;
+  double delta_w_ = 0;
+  Eigen::MatrixXd H_, J_, Jx_, Ju_, Z_, HZ_, R_;
   Eigen::VectorXd p_, r_;
   Eigen::PartialPivLU<Eigen::MatrixXd> lu_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
@@ -52,16 +64,22 @@ class DenseKktSolver {
 // R_t + B_t^T P_{t+1} B_t per stage; cost linear in T.
 class RiccatiKktSolver {
  public:
+  bool factor(const StageLayout& L, const CondensedSystem& s, double delta_w);
+  bool substitute(const StageLayout& L, const CondensedSystem& s, Eigen::VectorXd& d,
+                  Eigen::VectorXd& y);
   bool solve(const StageLayout& L, const CondensedSystem& s, double delta_w, Eigen::VectorXd& d,
-             Eigen::VectorXd& y);
+             Eigen::VectorXd& y) {
+    return factor(L, s, delta_w) && substitute(L, s, d, y);
+  }
 
  private:
   struct Stage {
-    Eigen::MatrixXd Q, S, R, A, B, P, K;  // S: nu x nx
-    Eigen::VectorXd q, r, c, p, k;
+    Eigen::MatrixXd Q, S, R, A, B, P, K, PA, PB;  // S: nu x nx (after the recursion: S~)
+    Eigen::VectorXd q, r, c, p, k, h;
     Eigen::LLT<Eigen::MatrixXd> llt;
   };
   std::vector<Stage> st_;
+  Eigen::VectorXd dx_, du_, next_;
 };
 
 }  // namespace rapid::solver::detail

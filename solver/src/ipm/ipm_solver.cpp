@@ -115,6 +115,7 @@ class Solver {
   double mu_ = 0, delta_w_last_ = 0, delta_w_ = 0;
   std::vector<int> var_time_;
   std::vector<int> row_ptr_, row_idx_;  // inequality rows' Jacobian entries (CSR over ineq index)
+  std::vector<int> stage_, row_stage_;  // stage of each free position, of each dynamics row
   std::vector<double> rd_, rs_;         // d(x) - s and the slack stationarity with mu
   struct Kept {                         // the step before second-order corrections
     Eigen::VectorXd dx, ds, dy, dzl, dzu, dvl, dvu, b, e;
@@ -245,6 +246,31 @@ bool Solver::setup(const IpmStart& start) {
     for (int e = 0; e < nnz_j_; ++e)
       if (ineq_of[W.jr[e]] >= 0 && W.free_pos[W.jc[e]] >= 0) row_idx_[fill[ineq_of[W.jr[e]]]++] = e;
   }
+
+  // Stage of every position and dynamics row; every Hessian entry, condensed row and dynamics
+  // Jacobian entry must stay within one stage (the identity on x_{t+1} aside): the structure
+  // the Riccati recursion relies on.
+  stage_.assign(nf_, 0);
+  for (int t = 0; t <= T; ++t)
+    for (int i = 0; i < L.nx[t] + L.nu[t]; ++i) stage_[L.offset[t] + i] = t;
+  row_stage_.assign(L.m, 0);
+  for (int t = 0; t < T; ++t)
+    for (int i = 0; i < L.nx[t + 1]; ++i) row_stage_[L.row[t] + i] = t;
+  for (int e = 0; e < nnz_h_; ++e) {
+    const int a = W.free_pos[W.hr[e]], c = W.free_pos[W.hc[e]];
+    if (a >= 0 && c >= 0 && stage_[a] != stage_[c]) return false;
+  }
+  for (int e = 0; e < nnz_j_; ++e) {
+    const int r = W.eq_pos[W.jr[e]], c = W.free_pos[W.jc[e]];
+    if (r < 0 || c < 0) continue;
+    const int t = row_stage_[r];
+    if (stage_[c] == t) continue;
+    if (stage_[c] != t + 1 || c - L.offset[t + 1] != r - L.row[t]) return false;
+  }
+  for (int i = 0; i < mi_; ++i)
+    for (int p = row_ptr_[i]; p < row_ptr_[i + 1]; ++p)
+      if (stage_[W.free_pos[W.jc[row_idx_[p]]]] != stage_[W.free_pos[W.jc[row_idx_[row_ptr_[i]]]]])
+        return false;
 
   // The start.
   const bool warm = start.has_duals;  // dual values to start from
@@ -484,19 +510,20 @@ IpmResult Solver::run(const IpmStart& start) {
     // The condensed system at the current point; `resto`: the restoration phase's (no
     // objective: min of a proximal term and the barrier subject to the linearised rows).
     auto assemble = [&](bool resto) {
-      S.H.setZero(nf_, nf_);
-      S.J.setZero(L.m, nf_);
-      S.b.setZero(nf_);
-      S.e.setZero(L.m);
+      S.set_zero(L);
       for (int e = 0; e < (resto ? 0 : nnz_h_); ++e) {
         const int a = W.free_pos[W.hr[e]], c = W.free_pos[W.hc[e]];
         if (a < 0 || c < 0) continue;
-        S.H(a, c) += W.hess[e];
-        if (a != c) S.H(c, a) += W.hess[e];
+        const int t = stage_[a], la = a - L.offset[t], lc = c - L.offset[t];
+        S.H[t](la, lc) += W.hess[e];
+        if (a != c) S.H[t](lc, la) += W.hess[e];
       }
       for (int e = 0; e < nnz_j_; ++e) {
         const int r = W.eq_pos[W.jr[e]], c = W.free_pos[W.jc[e]];
-        if (r >= 0 && c >= 0) S.J(r, c) += W.jac[e];
+        if (r < 0 || c < 0) continue;
+        const int t = row_stage_[r];
+        if (stage_[c] == t) S.AB[t](r - L.row[t], c - L.offset[t]) += W.jac[e];
+        // else: the identity on x_{t+1} (checked in setup)
       }
       for (int i = 0; i < n_; ++i) {
         const int a = W.free_pos[i];
@@ -510,7 +537,7 @@ IpmResult Solver::run(const IpmStart& start) {
           sig += W.zu[i] / (W.xu[i] - W.x[i]);
           gb += mu_ / (W.xu[i] - W.x[i]);
         }
-        S.H(a, a) += sig;
+        S.H[stage_[a]](a - L.offset[stage_[a]], a - L.offset[stage_[a]]) += sig;
         S.b[a] = -gb;
       }
       W.sigma_s.resize(mi_);
@@ -534,10 +561,12 @@ IpmResult Solver::run(const IpmStart& start) {
         for (int p = row_ptr_[i]; p < row_ptr_[i + 1]; ++p) {
           const int ea = row_idx_[p];
           const int a = W.free_pos[W.jc[ea]];
+          const int t = stage_[a];
           S.b[a] -= W.jac[ea] * w;
           for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) {
             const int eb = row_idx_[q];
-            S.H(a, W.free_pos[W.jc[eb]]) += sig * W.jac[ea] * W.jac[eb];
+            S.H[t](a - L.offset[t], W.free_pos[W.jc[eb]] - L.offset[t]) +=
+                sig * W.jac[ea] * W.jac[eb];
           }
         }
       }
@@ -701,9 +730,10 @@ IpmResult Solver::run(const IpmStart& start) {
             for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q)
               S.b[W.free_pos[W.jc[row_idx_[q]]]] -= W.jac[row_idx_[q]] * w;
           }
+          // The matrix is unchanged: the last factorisation serves.
           const bool solved = o_.linear_solver == IpmLinearSolver::dense
-                                  ? W.dense.solve(L, S, delta_w_, W.d, W.dy)
-                                  : W.riccati.solve(L, S, delta_w_, W.d, W.dy);
+                                  ? W.dense.substitute(L, S, W.d, W.dy)
+                                  : W.riccati.substitute(L, S, W.d, W.dy);
           if (!solved) break;
           double am = 1, azs = 1;
           parts(am, azs);
