@@ -4,6 +4,7 @@
 // from several categories are solved to the judge's tolerance from their recorded starts.
 #include <doctest/doctest.h>
 
+#include <chrono>
 #include <cmath>
 #include <random>
 #include <set>
@@ -143,4 +144,41 @@ TEST_CASE("ipm: recorded problems of several categories are solved to the judge'
   CHECK(seen.size() == wanted.size());
   CHECK(solved == static_cast<int>(wanted.size()));
   MESSAGE("regularised iterations: " << regularised);
+}
+
+TEST_CASE("ipm: options are validated, a passed deadline stops with time_limit, bad starts error") {
+  IpmOptions bad;
+  bad.tol = 0;
+  bad.kappa_mu = 1.5;
+  bad.max_soc = -1;
+  const auto errors = bad.validate();
+  REQUIRE(errors.size() == 3);
+  CHECK(errors[0].rfind("tol:", 0) == 0);
+  CHECK(IpmOptions{}.validate().empty());
+
+  auto corpus = io::load_corpus(kCorpus, 400);
+  REQUIRE(corpus);
+  REQUIRE(!corpus->entries.empty());
+  const auto& e = corpus->entries.front();
+  IpmStart start{e.start.x, e.start.z_l, e.start.z_u, e.start.lambda, e.has_duals, e.warm};
+  IpmWorkspace ws;
+  IpmOptions opt;
+  opt.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
+  const IpmResult r = ipm_solve(e.problem, start, opt, ws);
+  // Iteration 0 is measured first: a start that already satisfies the test converges instead.
+  CHECK((r.status == IpmStatus::time_limit || r.status == IpmStatus::converged));
+  CHECK(r.iterations == 0);
+  CHECK(r.point.x.size() == e.start.x.size());
+
+  IpmStart short_start = start;
+  short_start.x.pop_back();
+  CHECK(ipm_solve(e.problem, short_start, IpmOptions{}, ws).status == IpmStatus::error);
+  CHECK(ipm_solve(e.problem, start, bad, ws).status == IpmStatus::error);
+  // The workspace is reusable after errors: the same solve as from a fresh one.
+  IpmWorkspace fresh;
+  const IpmResult a = ipm_solve(e.problem, start, IpmOptions{}, ws);
+  const IpmResult b = ipm_solve(e.problem, start, IpmOptions{}, fresh);
+  CHECK(a.status == b.status);
+  CHECK(a.iterations == b.iterations);
+  CHECK(a.point.x == b.point.x);
 }
