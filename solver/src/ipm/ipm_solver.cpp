@@ -795,6 +795,7 @@ IpmResult Solver::run(const IpmStart& start) {
         const bool solved = o_.linear_solver == IpmLinearSolver::dense
                                 ? W.dense.solve(L, S, 0.0, W.d, W.dy)
                                 : W.riccati.solve(L, S, 0.0, W.d, W.dy);
+        if (!solved) break;
         double am = 1, azr = 1;
         parts(am, azr);
         double a = am;
