@@ -85,6 +85,37 @@ TEST_CASE("ipm: the Riccati recursion and the dense null-space solve give the sa
   }
 }
 
+TEST_CASE("ipm: the Riccati recursion by agent blocks gives the dense step") {
+  std::mt19937 rng(5);
+  DenseKktSolver dense;
+  RiccatiKktSolver riccati;
+  for (int trial = 0; trial < 10; ++trial) {
+    StageLayout L;
+    CondensedSystem s;
+    random_system(rng, L, s, 0.1);
+    // Two agents: states 1 + 2, controls per stage (the last stage's u are slacks).
+    L.agent_nx = {1, 2};
+    L.agent_nu = {{1, 1}, {1, 1}, {0, 1}, {1, 0}};
+    for (int t = 0; t < L.T; ++t) {
+      for (int i = 0; i < L.nx[t + 1]; ++i) {
+        const int ki = i < 1 ? 0 : 1;
+        for (int j = 0; j < L.nx[t]; ++j)
+          if ((j < 1 ? 0 : 1) != ki) s.AB[t](i, j) = 0;
+        for (int j = 0; j < L.nu[t]; ++j) {
+          const int kj =
+              j < L.agent_nu[t][0] ? 0 : (j < L.agent_nu[t][0] + L.agent_nu[t][1] ? 1 : -1);
+          if (kj != ki) s.AB[t](i, L.nx[t] + j) = 0;
+        }
+      }
+    }
+    Eigen::VectorXd d1, y1, d2, y2;
+    REQUIRE(dense.solve(L, s, 0.0, d1, y1));
+    REQUIRE(riccati.solve(L, s, 0.0, d2, y2));
+    CHECK((d1 - d2).norm() <= 1e-9 * (1 + d1.norm()));
+    CHECK((y1 - y2).norm() <= 1e-9 * (1 + y1.norm()));
+  }
+}
+
 TEST_CASE("ipm: an indefinite reduced Hessian fails both factorisations until regularised") {
   std::mt19937 rng(11);
   DenseKktSolver dense;

@@ -90,13 +90,46 @@ bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, do
   }
   for (int t = T; t >= 0; --t) {
     Stage& g = st_[t];
-    if (t < T) {
+    if (t < T && L.agent_nx.empty()) {
       const Stage& n = st_[t + 1];
       g.PA.noalias() = n.P * g.A;
       g.PB.noalias() = n.P * g.B;
       g.Q.noalias() += g.A.transpose() * g.PA;
       g.S.noalias() += g.B.transpose() * g.PA;
       g.R.noalias() += g.B.transpose() * g.PB;
+    } else if (t < T) {
+      // A_t, B_t block diagonal by agent: agent k's rows (its x_{t+1}) meet only its own x_t and
+      // u_t columns.
+      const Stage& n = st_[t + 1];
+      const int nx1 = L.nx[t + 1];
+      g.PA.setZero(nx1, L.nx[t]);
+      g.PB.setZero(nx1, L.nu[t]);
+      const int K = static_cast<int>(L.agent_nx.size());
+      for (int k = 0, ro = 0, xo = 0, uo = 0; k < K; ++k) {
+        const int nr = L.agent_nx[k], nc = t > 0 ? L.agent_nx[k] : 0, nu = L.agent_nu[t][k];
+        if (nc > 0)
+          g.PA.middleCols(xo, nc).noalias() = n.P.middleCols(ro, nr) * g.A.block(ro, xo, nr, nc);
+        if (nu > 0)
+          g.PB.middleCols(uo, nu).noalias() = n.P.middleCols(ro, nr) * g.B.block(ro, uo, nr, nu);
+        ro += nr;
+        xo += nc;
+        uo += nu;
+      }
+      for (int k = 0, ro = 0, xo = 0, uo = 0; k < K; ++k) {
+        const int nr = L.agent_nx[k], nc = t > 0 ? L.agent_nx[k] : 0, nu = L.agent_nu[t][k];
+        if (nc > 0)
+          g.Q.middleRows(xo, nc).noalias() +=
+              g.A.block(ro, xo, nr, nc).transpose() * g.PA.middleRows(ro, nr);
+        if (nu > 0) {
+          g.S.middleRows(uo, nu).noalias() +=
+              g.B.block(ro, uo, nr, nu).transpose() * g.PA.middleRows(ro, nr);
+          g.R.middleRows(uo, nu).noalias() +=
+              g.B.block(ro, uo, nr, nu).transpose() * g.PB.middleRows(ro, nr);
+        }
+        ro += nr;
+        xo += nc;
+        uo += nu;
+      }
     }
     if (g.R.rows() > 0) {
       g.llt.compute(g.R);

@@ -23,6 +23,12 @@ struct StageLayout {
   std::vector<int> nx, nu, offset;  // t = 0..T: sizes and start of v_t in the stage order
   std::vector<int> row;             // t = 0..T-1: first dynamics row of stage t
   int n = 0, m = 0;                 // unknowns, equality rows
+  // Optional, the agents' blocks: x_t is agent_nx[0], agent_nx[1], ... (t >= 1) and u_t starts
+  // with agent_nu[t][0], agent_nu[t][1], ... (free controls; slacks after). When given, A_t and
+  // B_t are block diagonal by agent (each agent's dynamics are its own) and the Riccati
+  // recursion uses it; empty: A_t, B_t dense.
+  std::vector<int> agent_nx;
+  std::vector<std::vector<int>> agent_nu;  // t = 0..T-1
 };
 
 // The system by stage blocks (no n x n storage): H's stage blocks and J's stage rows on v_t.

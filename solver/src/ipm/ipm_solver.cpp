@@ -198,19 +198,27 @@ bool Solver::setup(const IpmStart& start) {
   L.offset.assign(T + 1, 0);
   L.row.assign(T, 0);
   W.free_pos.assign(n_, -1);
+  L.agent_nx = nx;
+  L.agent_nu.assign(T, std::vector<int>(K, 0));
+  std::vector<int> agent_of_pos(n_, -1);  // -1: a slack
   int pos = 0;
   for (int t = 0; t <= T; ++t) {
     L.offset[t] = pos;
     if (t >= 1)
       for (int k = 0; k < K; ++k)
-        for (int c = 0; c < nx[k]; ++c)
+        for (int c = 0; c < nx[k]; ++c) {
+          agent_of_pos[pos] = k;
           W.free_pos[off[k] + (t - 1) * (nx[k] + nu[k]) + nu[k] + c] = pos++;
+        }
     L.nx[t] = pos - L.offset[t];
     if (t < T)
       for (int k = 0; k < K; ++k)
         for (int c = 0; c < nu[k]; ++c) {
           const int i = off[k] + t * (nx[k] + nu[k]) + c;
-          if (W.xl[i] != W.xu[i]) W.free_pos[i] = pos++;
+          if (W.xl[i] == W.xu[i]) continue;
+          ++L.agent_nu[t][k];
+          agent_of_pos[pos] = k;
+          W.free_pos[i] = pos++;
         }
     for (int i = n_agents; i < n_; ++i)
       if (var_time_[i] == t && W.xl[i] != W.xu[i]) W.free_pos[i] = pos++;
@@ -264,7 +272,12 @@ bool Solver::setup(const IpmStart& start) {
     const int r = W.eq_pos[W.jr[e]], c = W.free_pos[W.jc[e]];
     if (r < 0 || c < 0) continue;
     const int t = row_stage_[r];
-    if (stage_[c] == t) continue;
+    if (stage_[c] == t) {
+      // Block diagonal by agent: a dynamics row of agent k meets only agent k's variables.
+      const int k = agent_of_pos[L.offset[t + 1] + (r - L.row[t])];
+      if (agent_of_pos[c] != k) return false;
+      continue;
+    }
     if (stage_[c] != t + 1 || c - L.offset[t + 1] != r - L.row[t]) return false;
   }
   for (int i = 0; i < mi_; ++i)
