@@ -196,7 +196,11 @@ int main(int argc, char** argv) {
   const bool uses_ros = config->source == "ros-tf" || config->sink == "crazyswarm-ros";
   if (uses_ros) {
 #ifdef RAPID_ADAPTER_HAVE_ROS
-    ra::ros_io::init(argc, argv, "rapid_adapter");
+    if (cmd == "run") {
+      ra::ros_io::init(argc, argv, "rapid_adapter");
+    } else {
+      ra::ros_io::init(argc, argv, "rapid_adapter_" + cmd, /*anonymous=*/true);
+    }
     if (!ra::ros_io::master_up()) {
       spdlog::critical("no ROS master at $ROS_MASTER_URI (roscore, crazyswarm_server)");
       return 2;

@@ -18,8 +18,10 @@ std::string strip(const std::string& frame) {
 }
 }  // namespace
 
-void init(int argc, char** argv, const std::string& node_name) {
-  ros::init(argc, argv, node_name, ros::init_options::NoSigintHandler);
+void init(int argc, char** argv, const std::string& node_name, bool anonymous) {
+  ros::init(
+      argc, argv, node_name,
+      ros::init_options::NoSigintHandler | (anonymous ? ros::init_options::AnonymousName : 0));
 }
 
 bool master_up() {

@@ -13,7 +13,11 @@
 namespace rapid::adapter::ros_io {
 
 // ros::init without ROS's own SIGINT handler (the adapter's lands the drones first).
-void init(int argc, char** argv, const std::string& node_name);
+// node_name: "rapid_adapter" for the one adapter that flies; anonymous (a suffix per process) for
+// the one-shot commands (check, emergency): ROS shuts down a node when another registers under
+// its name, so a `rapid-adapter emergency` or `check` with the flying adapter's name kicked one of
+// the two off the master (an emergency stop whose /emergency call then never went out).
+void init(int argc, char** argv, const std::string& node_name, bool anonymous = false);
 bool master_up();
 
 class RosTfSource : public MocapSource {

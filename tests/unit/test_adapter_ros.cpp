@@ -266,6 +266,12 @@ TEST_CASE("ROS: rapid-adapter emergency calls /emergency at once and stops the a
       },
       30s);
   CHECK(emergency_code == 0);
+  // The one-shot command's ROS node has a name of its own: ROS shuts down the older node of a
+  // name, and `emergency` registered as "rapid_adapter" kicked the flying adapter off the master
+  // in every run (or, by the order of registration, was kicked itself before /emergency went out).
+  for (const char* out : {"/emergency/adapter.out", "/emergency/emergency.out"})
+    CHECK_MESSAGE(
+        slurp(g_dir + out).find("new node registered with same name") == std::string::npos, out);
   REQUIRE(f.adapter_exited);
   CHECK(f.adapter_code == 3);  // the adapter's exit status after an emergency stop
   CHECK(f.log.find("EMERGENCY STOP") != std::string::npos);
