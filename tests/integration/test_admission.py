@@ -144,7 +144,13 @@ class AdmissionTest(DaemonTestCase):
         self.assert_overloaded(60, "not started")
         self.join(threads)
         # The worker reached it after the heavy plan, long past its start-by time: it skipped it
-        # unsolved rather than spend a solve on an answer nobody waits for.
+        # unsolved rather than spend a solve on an answer nobody waits for. The heavy answer can
+        # reach us before the worker has taken the dropped request (a loaded fresh-machine run
+        # read 0 here): wait for the count, then it must be exactly one.
+        deadline = time.monotonic() + 30 * TIMEOUT_SCALE
+        while (self.counter("rapid_worker_skipped_plans_total") == skipped_before and
+               time.monotonic() < deadline):
+            time.sleep(0.05)
         self.assertEqual(self.counter("rapid_worker_skipped_plans_total") - skipped_before, 1)
         # The worker answers (skips) the dropped request after the heavy one; the next request
         # gets its own answer, not that one.
