@@ -95,8 +95,10 @@ mkdir -p "$out"
 declare -A wall result
 run_one() {
   local what=$1 cmd=$2 start end status=0
+  # (head is not local: the JSON line below reports it)
   bash "$tool" reset "$dir" >/dev/null
-  echo "fresh_check: $what on a fresh Debian 12 ($dir, HEAD $(git -C "$repo" rev-parse --short HEAD)): $cmd"
+  head=$(git -C "$repo" rev-parse --short HEAD)  # what `try` copies in, and the JSON reports
+  echo "fresh_check: $what on a fresh Debian 12 ($dir, HEAD $head): $cmd"
   start=$(date +%s)
   bash "$tool" try "$dir" "$repo" "$cmd" >"$out/$what.log" 2>&1 || status=$?
   end=$(date +%s)
@@ -120,7 +122,7 @@ port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0));
 bash "$tool" reset "$dir" >/dev/null
 
 load=$(cut -d' ' -f1-3 /proc/loadavg)
-json="{\"head\": \"$(git -C "$repo" rev-parse --short HEAD)\", \"load\": \"$load\""
+json="{\"head\": \"$head\", \"load\": \"$load\""
 for w in demo test; do
   [ -n "${result[$w]:-}" ] && json+=", \"$w\": {\"result\": \"${result[$w]}\", \"wall_s\": ${wall[$w]}}"
 done
