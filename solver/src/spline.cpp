@@ -174,17 +174,20 @@ Spline Spline::fit(const std::vector<double>& knots, const Eigen::MatrixXd& valu
   bool uniform = true;
   for (int k = 0; k < m; ++k)
     if (std::abs(knots[k + 1] - knots[k] - h0) > 1e-9 * h0) uniform = false;
-  if (uniform && (degree == 3 || degree == 5) && m >= 16 &&
-      fit_uniform(m, values, degree, periodic, &sp.coef_)) {
+  // The spline's description once its coefficients are in, by either solve.
+  auto fitted = [&] {
     sp.deg_ = degree;
     sp.dim_ = static_cast<int>(values.cols());
     sp.m_ = m;
     sp.periodic_ = periodic;
     sp.knots_ = knots;
-    sp.uniform_ = true;
+    sp.uniform_ = uniform;
     sp.h_uniform_ = h0;
     return sp;
-  }
+  };
+  if (uniform && (degree == 3 || degree == 5) && m >= 16 &&
+      fit_uniform(m, values, degree, periodic, &sp.coef_))
+    return fitted();
 
   const int np = degree + 1;
   const int n = m * np;
@@ -242,14 +245,7 @@ Spline Spline::fit(const std::vector<double>& knots, const Eigen::MatrixXd& valu
       for (int j = 0; j < np; ++j)
         sp.coef_[(static_cast<size_t>(k) * dim + i) * np + j] = x[idx(k, j)];
   }
-  sp.deg_ = degree;
-  sp.dim_ = dim;
-  sp.m_ = m;
-  sp.periodic_ = periodic;
-  sp.knots_ = knots;
-  sp.uniform_ = uniform;
-  sp.h_uniform_ = h0;
-  return sp;
+  return fitted();
 }
 
 int Spline::segment_of(double& t) const {
