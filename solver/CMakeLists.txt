@@ -13,6 +13,8 @@ add_library(rapid_solver
   src/ipm/ipm_linear.cpp
   src/ipm/ipm_solver.cpp
   src/ipopt_runner.cpp
+  src/solve_runner.cpp
+  src/solver_comparison.cpp
   src/fallback.cpp
   src/rapid_planner.cpp
   src/reactive_planner.cpp

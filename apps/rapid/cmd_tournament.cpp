@@ -437,25 +437,7 @@ void add_tournament_command(CLI::App& app, int* code) {
       ->capture_default_str();
   t->add_option("--start-speed", o.sampling.speed, "Initial speed (Dubins) [m/s]")
       ->capture_default_str();
-  solver::PlannerOptions& p = o.planner;
-  t->add_option("--horizon", p.horizon, "Planning horizon T [steps]")->capture_default_str();
-  t->add_option("--dt", p.dt, "Step length [s]")->capture_default_str();
-  t->add_option("--d-min", p.d_min, "Collision distance between agents' centres [m]")
-      ->capture_default_str();
-  t->add_option("--safety-margin", p.safety_margin,
-                "Planners keep d_min plus this margin between centres in their plans [m]")
-      ->capture_default_str();
-  t->add_option("--alpha-active", p.alpha_active,
-                "Algorithm 1: attraction weight when opponents are near [1/m]")
-      ->capture_default_str();
-  t->add_option("--alpha-inactive", p.alpha_inactive,
-                "Algorithm 1: attraction weight when opponents are far [1/m]")
-      ->capture_default_str();
-  t->add_option("--active-threshold-m2", p.active_threshold_m2,
-                "Algorithm 1: threshold D on the mean squared distance [m^2]")
-      ->capture_default_str();
-  t->add_option("--max-iterations", p.max_iterations, "Ipopt iteration cap per solve")
-      ->capture_default_str();
+  add_planner_flags(*t, o.planner);
   t->add_option("--json", args->json_path, "Write the totals and per-race records as JSON");
   t->add_flag("--no-races", args->no_races, "Leave the per-race records out of the JSON");
   t->add_option("--race", args->race, "Re-run race K alone (0-based) and print it");

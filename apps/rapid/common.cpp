@@ -26,6 +26,7 @@ std::string flag_for_field(const std::string& field) {
       {"alpha_inactive", "--alpha-inactive"},
       {"active_threshold_m2", "--active-threshold-m2"},
       {"max_iterations", "--max-iterations"},
+      {"solver", "--solver"},
       {"v_max", "--vmax"},
       {"max_steps", "--max-steps"},
       {"grid", "--grid-gap/--grid-lateral/--grid-speed/--jitter"},
@@ -150,20 +151,19 @@ bool write_output(const std::string& command, const std::string& path, const std
   return true;
 }
 
-void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required) {
-  auto* track = command.add_option("--track", flags.track,
-                                   "Built-in track name (rapid tracks list) or track file (TUM "
-                                   "CSV or JSON)");
-  if (track_required) {
-    track->required();
-  } else {
-    track->capture_default_str();
+void add_planner_flags(CLI::App& command, solver::PlannerOptions& o, bool solver_flag) {
+  if (solver_flag) {
+    command.add_option_function<std::string>(
+        "--solver",
+        [&o](const std::string& text) {
+          if (!solver::parse_solver_kind(text, &o.solver)) {
+            throw CLI::ValidationError("--solver", "unknown solver '" + text + "' (known: " +
+                                                       solver::solver_kind_names() + ")");
+          }
+        },
+        "NLP solver of every solve: " + solver::solver_kind_names() + " (default " +
+            solver::to_string(o.solver) + ")");
   }
-  add_closed_flags(command, &flags.closed);
-  command.add_option("--model", flags.model, "Agent model: dubins or quadrotor")
-      ->capture_default_str();
-  command.add_option("--seed", flags.sim.seed, "Seed of the grid jitter")->capture_default_str();
-  solver::PlannerOptions& o = flags.options;
   command.add_option("--horizon", o.horizon, "Planning horizon T [steps]")->capture_default_str();
   command.add_option("--dt", o.dt, "Step length [s]")->capture_default_str();
   command.add_option("--d-min", o.d_min, "Collision distance between agents' centres [m]")
@@ -184,8 +184,24 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required) {
       .add_option("--active-threshold-m2", o.active_threshold_m2,
                   "Algorithm 1: threshold D on the mean squared distance [m^2]")
       ->capture_default_str();
-  command.add_option("--max-iterations", o.max_iterations, "Ipopt iteration cap per solve")
+  command.add_option("--max-iterations", o.max_iterations, "Iteration cap per solve")
       ->capture_default_str();
+}
+
+void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required, bool solver_flag) {
+  auto* track = command.add_option("--track", flags.track,
+                                   "Built-in track name (rapid tracks list) or track file (TUM "
+                                   "CSV or JSON)");
+  if (track_required) {
+    track->required();
+  } else {
+    track->capture_default_str();
+  }
+  add_closed_flags(command, &flags.closed);
+  command.add_option("--model", flags.model, "Agent model: dubins or quadrotor")
+      ->capture_default_str();
+  command.add_option("--seed", flags.sim.seed, "Seed of the grid jitter")->capture_default_str();
+  add_planner_flags(command, flags.options, /*solver_flag=*/solver_flag);
   sim::GridOptions& g = flags.sim.grid;
   command.add_option("--grid-gap", g.gap, "Arc length between grid slots [m]")
       ->capture_default_str();
@@ -254,6 +270,13 @@ int make_race(const std::string& command, const RaceFlags& flags,
 
 int hardware_threads() {
   return static_cast<int>(std::thread::hardware_concurrency());
+}
+
+double load_average() {
+  std::ifstream f("/proc/loadavg");
+  double load = -1;
+  if (!(f >> load)) return -1;
+  return load;
 }
 
 std::string compiler_description() {

@@ -65,7 +65,12 @@ struct RaceFlags {
   int laps = 1;
   std::optional<bool> closed;  // --closed / --open
 };
-void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required);
+// `solver_flag`: also --solver (one name); `rapid bench` has its own (a comma list).
+void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required,
+                    bool solver_flag = true);
+// The PlannerOptions flags every racing command shares (--horizon ... --max-iterations, and
+// --solver when `solver_flag`), defaults shown from `o`.
+void add_planner_flags(CLI::App& command, solver::PlannerOptions& o, bool solver_flag = true);
 
 // A race ready for Simulator::create.
 struct Race {
@@ -83,6 +88,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
 
 // Facts about the machine and build for benchmark reports.
 int hardware_threads();
+double load_average();  // the 1-minute load average (/proc/loadavg); -1 when unknown
 std::string compiler_description();
 
 }  // namespace rapid::cli

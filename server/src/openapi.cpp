@@ -1,10 +1,36 @@
 // The OpenAPI 3 document, generated from the route table (routes.cpp) so that it lists exactly
 // the routes the daemon serves.
+#include "rapid/io/options_json.hpp"
 #include "routes.hpp"
 
 namespace rapid::server {
 
 namespace {
+
+Json solver_enum() {
+  Json kinds = Json::array();
+  for (solver::SolverKind k : solver::kSolverKinds) kinds.push_back(solver::to_string(k));
+  return {{"type", "string"}, {"enum", kinds}};
+}
+
+// The race's "planner" object: every field PlannerOptions has, typed by its default value (the
+// fields and defaults are options_json.cpp's, the one list GET /races/{id} also shows).
+Json planner_options_schema() {
+  Json props = Json::object();
+  const Json defaults = io::planner_options_json(solver::PlannerOptions{});
+  for (const auto& [key, value] : defaults.items()) {
+    const char* type = value.is_boolean()          ? "boolean"
+                       : value.is_number_integer() ? "integer"
+                       : value.is_number()         ? "number"
+                                                   : "string";
+    props[key] = {{"type", type}, {"default", value}};
+  }
+  props["solver"] = solver_enum();
+  props["solver"]["default"] = solver::to_string(solver::PlannerOptions{}.solver);
+  props["solver"]["description"] =
+      "NLP solver of every solve (plan, soft retry, SE-IBR rounds, certificate); docs/api.md";
+  return {{"type", "object"}, {"additionalProperties", false}, {"properties", props}};
+}
 
 Json schemas() {
   const Json number = {{"type", "number"}};
@@ -61,7 +87,7 @@ Json schemas() {
                 {"omega_max", number},
                 {"radius", number},
                 {"initial_state", vec}}}}}}},
-          {"planner", {{"type", "object"}}},
+          {"planner", planner_options_schema()},
           {"simulation", {{"type", "object"}}}}}}},
       {"RaceCreated", {{"type", "object"}, {"properties", {{"race_id", {{"type", "string"}}}}}}},
       {"RaceList", {{"type", "object"}, {"properties", {{"races", {{"type", "array"}}}}}}},
@@ -90,6 +116,7 @@ Json schemas() {
               "fallback_brake"}}}},
           {"fallback", {{"type", "boolean"}}},
           {"reason", {{"type", "string"}}},
+          {"solver", solver_enum()},
           {"solver_status", {{"type", "string"}}},
           {"alpha", number},
           {"solve_ms", number},

@@ -26,6 +26,13 @@ void read_planner_options(ObjectReader& r, const Limits& limits, solver::Planner
   if (auto v = r.number("active_threshold_m2")) o->active_threshold_m2 = *v;
   if (auto v = r.boolean("attract_inside_margin")) o->attract_inside_margin = *v;
   if (auto v = r.number("deadline_ms")) o->deadline_ms = *v;
+  if (auto v = r.string("solver")) {
+    if (!solver::parse_solver_kind(*v, &o->solver)) {
+      r.fail(api_error(422, "out_of_range",
+                       "unknown solver '" + *v + "' (known: " + solver::solver_kind_names() + ")",
+                       r.field("solver")));
+    }
+  }
   if (auto v = r.integer("max_iterations")) o->max_iterations = *v;
   if (auto v = r.number("tolerance")) o->tolerance = *v;
   if (auto v = r.boolean("warm_start")) o->warm_start = *v;
@@ -374,6 +381,7 @@ Json plan_result_json(const solver::PlanResult& result, const RaceDef& race, dou
               {"status", solver::to_string(result.status)},
               {"fallback", result.fallback},
               {"reason", solver::to_string(result.reason)},
+              {"solver", solver::to_string(result.solver)},
               {"solver_status", result.solver_status},
               {"retried", result.retried},
               {"alpha", result.alpha},
@@ -388,7 +396,9 @@ Json plan_result_json(const solver::PlanResult& result, const RaceDef& race, dou
   if (result.certificate) {
     const auto& c = *result.certificate;
     Json per_agent = Json::object(), details = Json::array();
+    bool all_warm_converged = true;  // a best response that did not converge proves nothing
     for (const auto& a : c.agents) {
+      all_warm_converged = all_warm_converged && a.warm_converged;
       const std::string& id = race.agents[static_cast<std::size_t>(a.agent)].spec.id;
       per_agent[id] = number_or_null(std::max(0.0, a.warm_gain));
       details.push_back({{"agent", id},
@@ -399,15 +409,18 @@ Json plan_result_json(const solver::PlanResult& result, const RaceDef& race, dou
                          {"cold_gain", number_or_null(a.cold_gain)},
                          {"warm_status", a.warm_status},
                          {"cold_status", a.cold_status},
+                         {"warm_converged", a.warm_converged},
+                         {"cold_converged", a.cold_converged},
                          {"warm_kkt", number_or_null(a.warm_kkt)},
                          {"cold_kkt", number_or_null(a.cold_kkt)}});
     }
-    out["nash_gap"] = {{"max", number_or_null(c.nash_gap_warm)},
-                       {"cold_max", number_or_null(c.nash_gap_cold)},
-                       {"tolerance", solver::kNashGapTolerance},
-                       {"certified", c.nash_gap_warm < solver::kNashGapTolerance},
-                       {"per_agent", std::move(per_agent)},
-                       {"best_responses", std::move(details)}};
+    out["nash_gap"] = {
+        {"max", number_or_null(c.nash_gap_warm)},
+        {"cold_max", number_or_null(c.nash_gap_cold)},
+        {"tolerance", solver::kNashGapTolerance},
+        {"certified", all_warm_converged && c.nash_gap_warm < solver::kNashGapTolerance},
+        {"per_agent", std::move(per_agent)},
+        {"best_responses", std::move(details)}};
   }
   return out;
 }

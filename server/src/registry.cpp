@@ -346,8 +346,9 @@ Expected<Json> Registry::create_race(const Json& body, std::optional<std::string
     order_.push_back(race->id);
     if (metrics_) metrics_->set_races(static_cast<int>(races_.size()));
   }
-  spdlog::info("race {} created (track {}, {} agents, worker {})", race->id, race->def.track,
-               race->def.agents.size(), race->worker);
+  spdlog::info("race {} created (track {}, {} agents, solver {}, worker {})", race->id,
+               race->def.track, race->def.agents.size(),
+               solver::to_string(race->def.options.solver), race->worker);
   return Json{{"race_id", race->id}};
 }
 

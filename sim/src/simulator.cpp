@@ -41,7 +41,8 @@ TrackFrame follow(const Track& track, const Eigen::VectorXd& x, double s_prev) {
 }
 
 bool offtrack(const TrackFrame& frame, double radius) {
-  return frame.e > frame.w_left - radius || frame.e < -(frame.w_right - radius);
+  const double tol = solver::kTrackEdgeTolerance;
+  return frame.e > frame.w_left - radius + tol || frame.e < -(frame.w_right - radius) - tol;
 }
 
 // Clamps u into the model's control bounds; true if it moved by more than kClampTolerance.

@@ -31,6 +31,7 @@ Summary summarize(std::vector<double> samples) {
   out.std = std::sqrt(sq / n);
   out.median = percentile(samples, 0.5);
   out.p90 = percentile(samples, 0.9);
+  out.p99 = percentile(samples, 0.99);
   out.min = samples.front();
   out.max = samples.back();
   return out;

@@ -35,7 +35,7 @@ std::vector<Eigen::Vector2d> positions_of(const OcpSolution::AgentPart& part) {
 }  // namespace
 
 Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
-                    IpoptRunner& runner, const CertifySettings& settings) {
+                    SolveRunner& runner, const CertifySettings& settings) {
   const size_t K = joint.agents.size();
   return certify(joint, solution, alpha,
                  std::vector<std::vector<double>>(K, std::vector<double>(K, alpha)), runner,
@@ -43,7 +43,7 @@ Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double
 }
 
 Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
-                    const std::vector<std::vector<double>>& weights, IpoptRunner& runner,
+                    const std::vector<std::vector<double>>& weights, SolveRunner& runner,
                     const CertifySettings& settings) {
   Certificate cert;
   cert.alpha = alpha;

@@ -9,9 +9,9 @@
 // reported as it is.
 #include <vector>
 
-#include "ipopt_runner.hpp"
 #include "ocp_problem.hpp"
 #include "rapid/solver/planner.hpp"
+#include "solve_runner.hpp"
 
 namespace rapid::solver::detail {
 
@@ -36,10 +36,10 @@ struct CertifySettings {
 // own cost J^k, the weight of the pair's term in the potential RAPID minimised (symmetric);
 // `alpha` is only reported (Algorithm 1's choice).
 Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
-                    const std::vector<std::vector<double>>& weights, IpoptRunner& runner,
+                    const std::vector<std::vector<double>>& weights, SolveRunner& runner,
                     const CertifySettings& settings);
 // The paper's game: weight alpha between every pair.
 Certificate certify(const OcpProblem& joint, const OcpSolution& solution, double alpha,
-                    IpoptRunner& runner, const CertifySettings& settings);
+                    SolveRunner& runner, const CertifySettings& settings);
 
 }  // namespace rapid::solver::detail

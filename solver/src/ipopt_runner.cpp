@@ -108,20 +108,6 @@ SolveOutcome classify(Ipopt::ApplicationReturnStatus status, bool deadline_hit) 
 
 }  // namespace
 
-const char* to_string(SolvePurpose purpose) {
-  switch (purpose) {
-    case SolvePurpose::nominal:
-      return "nominal";
-    case SolvePurpose::soft:
-      return "soft";
-    case SolvePurpose::best_response_warm:
-      return "best_response_warm";
-    case SolvePurpose::best_response_cold:
-      return "best_response_cold";
-  }
-  return "unknown";
-}
-
 const char* ipopt_status_name(int status) {
   switch (status) {
     case Ipopt::Solve_Succeeded:

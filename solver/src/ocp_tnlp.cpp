@@ -718,6 +718,16 @@ void OcpTnlp::finalize_solution(Ipopt::SolverReturn status, Index n, const Numbe
   }
 }
 
+void OcpTnlp::set_result(const std::vector<double>& x, const std::vector<double>& z_l,
+                         const std::vector<double>& z_u, const std::vector<double>& lambda,
+                         double objective, int iterations, const OcpKkt& kkt, bool deadline_hit) {
+  finalize_solution(Ipopt::SUCCESS, num_variables(), x.data(), z_l.data(), z_u.data(), m_, nullptr,
+                    lambda.data(), objective, nullptr, nullptr);
+  iterations_ = iterations;
+  kkt_ = kkt;
+  deadline_hit_ = deadline_hit;
+}
+
 bool OcpTnlp::intermediate_callback(Ipopt::AlgorithmMode, Index iter, Number, Number, Number,
                                     Number, Number, Number, Number, Number, Index,
                                     const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) {

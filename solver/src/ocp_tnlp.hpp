@@ -48,6 +48,11 @@ class OcpTnlp final : public Ipopt::TNLP {
   void set_start_flat(const std::vector<double>& x, const std::vector<double>& z_l,
                       const std::vector<double>& z_u, const std::vector<double>& lambda,
                       bool has_duals);
+  // The final point of a solve by another solver (the ipm solver: solve_runner.cpp), recorded as
+  // finalize_solution records Ipopt's; flat as final_x() etc. (sizes as set_start_flat's).
+  void set_result(const std::vector<double>& x, const std::vector<double>& z_l,
+                  const std::vector<double>& z_u, const std::vector<double>& lambda,
+                  double objective, int iterations, const OcpKkt& kkt, bool deadline_hit);
   // Rows of the collision and half-plane constraints (first row, count).
   int collision_row() const { return coll_row_; }
   int half_plane_row() const { return half_row_; }

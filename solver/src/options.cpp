@@ -5,6 +5,32 @@
 
 namespace rapid::solver {
 
+const char* to_string(SolverKind kind) {
+  switch (kind) {
+    case SolverKind::ipopt:
+      return "ipopt";
+    case SolverKind::ipm:
+      return "ipm";
+  }
+  return "unknown";
+}
+
+bool parse_solver_kind(const std::string& text, SolverKind* out) {
+  for (SolverKind k : kSolverKinds) {
+    if (text == to_string(k)) {
+      *out = k;
+      return true;
+    }
+  }
+  return false;
+}
+
+std::string solver_kind_names() {
+  std::string out;
+  for (SolverKind k : kSolverKinds) out += (out.empty() ? "" : ", ") + std::string(to_string(k));
+  return out;
+}
+
 std::vector<Error> PlannerOptions::validate() const {
   std::vector<Error> errors;
   auto check = [&](bool ok, const char* field, const char* what) {
@@ -26,6 +52,8 @@ std::vector<Error> PlannerOptions::validate() const {
         "active_threshold_m2", "must be in [0, 1e6] m^2");
   check(finite(deadline_ms) && deadline_ms >= 0 && deadline_ms <= 60000, "deadline_ms",
         "must be in [0, 60000] ms (0: no deadline)");
+  check(solver == SolverKind::ipopt || solver == SolverKind::ipm, "solver",
+        ("must be one of " + solver_kind_names()).c_str());
   check(max_iterations >= 1 && max_iterations <= 10000, "max_iterations", "must be in [1, 10000]");
   check(finite(tolerance) && tolerance >= 1e-12 && tolerance <= 1e-1, "tolerance",
         "must be in [1e-12, 0.1]");

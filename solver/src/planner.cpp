@@ -88,7 +88,7 @@ std::vector<Error> RaceSetup::validate() const {
 namespace detail {
 
 PlannerBase::PlannerBase(PlannerKind kind, const RaceSetup& setup, int ego)
-    : kind_(kind), setup_(setup), ego_(ego) {
+    : kind_(kind), setup_(setup), ego_(ego), runner_(setup.options.solver) {
   runner_.set_observer(setup_.solve_observer.get());
   for (const auto& a : setup_.agents) models_.push_back(make_dynamics(a.model));
   s_.assign(setup_.agents.size(), std::nullopt);
@@ -183,7 +183,7 @@ OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0, bool* relaxed
   a.s_hint.assign(setup_.options.horizon + 1, s_[i].value_or(0.0));
   const TrackFrame fr = setup_.track->project(x0[0], x0[1], a.s_hint[0]);
   const double m0 = std::min(fr.w_left - fr.e, fr.w_right + fr.e);
-  if (m0 < a.limits.radius && relaxed != nullptr) *relaxed = true;
+  if (m0 < a.limits.radius - kTrackEdgeTolerance && relaxed != nullptr) *relaxed = true;
   return a;
 }
 
@@ -345,6 +345,7 @@ PlannerBase::StepSolve PlannerBase::solve_step(const PlanRequest& request,
 Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   const auto t0 = std::chrono::steady_clock::now();
   if (Status s = validate_request(request); !s) return s.error();
+  runner_.take_observer_ms();
   update_progress(request);
   const PlannerOptions& opt = setup_.options;
   const Track& track = *setup_.track;
@@ -361,6 +362,7 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
 
   PlanResult result;
   result.ego = ego_;
+  result.solver = opt.solver;
   result.solver_status = step.report.status;
   result.retried = step.retried;
   result.iterations = step.iterations;
@@ -424,8 +426,8 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
     }
     // A snapshot that already violates a constraint explains the failure (or the relaxation).
     const TrackFrame fr = track.project(x_ego[0], x_ego[1], s0);
-    bool bad_start =
-        built.relaxed_start || fr.w_left - fr.e < lim.radius || fr.w_right + fr.e < lim.radius;
+    bool bad_start = built.relaxed_start || fr.w_left - fr.e < lim.radius - kTrackEdgeTolerance ||
+                     fr.w_right + fr.e < lim.radius - kTrackEdgeTolerance;
     for (const auto& o : built.predicted)
       bad_start |= (Eigen::Vector2d(x_ego[0], x_ego[1]) - o[0]).norm() < opt.d_min;
     if (bad_start) result.reason = FallbackReason::infeasible_start;
@@ -446,9 +448,11 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   last_plan_ = result.plans[ego_];
   previous_request_ = request;
   last_s_ = s_;
-  // solve_ms is the planning time; the certificate (on request) is timed on its own.
+  // solve_ms is the planning time; the certificate (on request) is timed on its own, and an
+  // observer's time (a benchmark's re-solves) is left out.
   result.solve_ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() -
+      runner_.take_observer_ms();
   if (usable && step.solution && !step.retried && !built.relaxed_start)
     after_solve(request, built, *step.solution, result);
   return result;

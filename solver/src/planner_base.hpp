@@ -1,14 +1,14 @@
 #pragma once
-// Internal: what every Ipopt-based planner shares: request validation, progress memory (laps,
+// Internal: what every planner shares: request validation, progress memory (laps,
 // unwrapping), the warm start, the solve with its fallbacks, and timing.
 #include <chrono>
 #include <optional>
 #include <vector>
 
 #include "fallback.hpp"
-#include "ipopt_runner.hpp"
 #include "ocp_problem.hpp"
 #include "rapid/solver/planner.hpp"
+#include "solve_runner.hpp"
 
 namespace rapid::solver::detail {
 
@@ -96,7 +96,7 @@ class PlannerBase : public Planner {
   std::optional<PlanRequest> previous_request_;
   std::optional<OcpSolution> warm_;
   std::optional<Trajectory> last_plan_;  // the ego's last returned plan
-  IpoptRunner runner_;
+  SolveRunner runner_;
 
  private:
   Status validate_request(const PlanRequest& request) const;

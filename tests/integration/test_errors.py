@@ -467,6 +467,7 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
             (self.race(agents=[dict(GOOD_AGENTS[0], a_min=1.0), GOOD_AGENTS[1]]), "agents[0].a_min"),
             (self.race(planner={"d_min": -0.3}), "planner.d_min"),
             (self.race(planner={"max_iterations": 0}), "planner.max_iterations"),
+            (self.race(planner={"solver": "mumps"}), "planner.solver"),
         ]
         for body, field in cases:
             with self.subTest(field=field, body=json.dumps(body)[:120]):

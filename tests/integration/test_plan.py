@@ -63,6 +63,31 @@ class ClosedLoopTest(DaemonTestCase):
         for i in ("a0", "a1"):
             self.assertGreater(last[i]["s"], 15.0, last)
 
+    def test_each_solver_closed_loop_certified(self):
+        # planner.solver picks the NLP solver of every solve, the certificate's best responses
+        # included; with either, the joint plans are checked equilibria.
+        for solver in ("ipopt", "ipm"):
+            with self.subTest(solver=solver):
+                race = self._race("hairpin", ["rapid", "reactive"], [2.4, 2.5], HAIRPIN_GRID[:2],
+                                  planner={"solver": solver})
+                self.assertEqual(self.client.race(race.race_id)["definition"]["planner"]["solver"],
+                                 solver)
+                out = self._check_loop(race, 60, certify_every=5)
+                statuses = [ans["status"] for _, ans, _ in out]
+                self.assertGreaterEqual(statuses.count("solved"), 110, statuses)
+                certified = 0
+                for req, ans, _ in out:
+                    self.assertEqual(ans["solver"], solver)
+                    if not req.get("certify") or ans["status"] != "solved":
+                        continue
+                    gap = ans["nash_gap"]
+                    for br in gap["best_responses"]:
+                        self.assertTrue(br["warm_converged"], br)
+                    self.assertLess(gap["max"], gap["tolerance"], gap)
+                    self.assertTrue(gap["certified"], gap)
+                    certified += 1
+                self.assertGreaterEqual(certified, 10)
+
     def test_rapid_vs_reactive_oval_grid_defaults(self):
         # No initial states: the loop starts from the grid the definition reports (or the
         # simulator's default grid computed from the track).

@@ -8,11 +8,11 @@
 #include <doctest/doctest.h>
 
 #include "certificate.hpp"
-#include "ipopt_runner.hpp"
 #include "ocp_tnlp.hpp"
 #include "rapid/sim/builtin_tracks.hpp"
 #include "rapid/sim/simulator.hpp"
 #include "rapid/solver/planner.hpp"
+#include "solve_runner.hpp"
 #include "support/scene.hpp"
 
 using namespace rapid::solver;
@@ -167,31 +167,39 @@ TEST_CASE("the certificate detects a joint plan that is not an equilibrium") {
   const double alpha = 0.1;
   for (int t = 1; t < p.T; ++t) p.pair_costs.push_back({0, {false, 1}, t, alpha});
   for (int t = 2; t <= p.T; ++t) p.collisions.push_back({0, {false, 1}, t, 0.35});
-  Ipopt::SmartPtr<OcpTnlp> tnlp = new OcpTnlp(p);
-  OcpSolution start;
-  start.T = p.T;
-  for (const auto& a : p.agents) start.agents.push_back(cold_guess(*track, a, p.T, p.dt));
-  tnlp->set_start(start);
-  IpoptRunner runner;
-  SolveSettings s;
-  s.max_iterations = 200;
-  s.tolerance = 1e-8;
-  REQUIRE(runner.solve(tnlp, s).ok());
-  const OcpSolution solution = tnlp->solution();
-  const Certificate good = certify(p, solution, alpha, runner, CertifySettings{});
-  CHECK(good.nash_gap_warm < kNashGapTolerance);
+  // Either solver: the certificate's best responses run the planner's solver.
+  for (SolverKind kind : {SolverKind::ipopt, SolverKind::ipm}) {
+    CAPTURE(std::string(to_string(kind)));
+    Ipopt::SmartPtr<OcpTnlp> tnlp = new OcpTnlp(p);
+    OcpSolution start;
+    start.T = p.T;
+    for (const auto& a : p.agents) start.agents.push_back(cold_guess(*track, a, p.T, p.dt));
+    tnlp->set_start(start);
+    SolveRunner runner(kind);
+    SolveSettings s;
+    s.max_iterations = 200;
+    s.tolerance = 1e-8;
+    REQUIRE(runner.solve(tnlp, s).ok());
+    const OcpSolution solution = tnlp->solution();
+    const Certificate good = certify(p, solution, alpha, runner, CertifySettings{});
+    CHECK(good.nash_gap_warm < kNashGapTolerance);
+    for (const auto& a : good.agents) {
+      CHECK(a.warm_converged);
+      CHECK(a.cold_converged);
+    }
 
-  // Agent 0 brakes instead of racing: the others' part is unchanged, so agent 0 alone can gain.
-  OcpSolution bad = solution;
-  auto& part = bad.agents[0];
-  for (int t = 0; t < p.T; ++t) {
-    part.u[t][0] = -2.0;
-    part.u[t][1] = 0.0;
-    model->step(part.x[t].data(), part.u[t].data(), p.dt, part.x[t + 1].data());
+    // Agent 0 brakes instead of racing: the others' part is unchanged, so agent 0 alone can gain.
+    OcpSolution bad = solution;
+    auto& part = bad.agents[0];
+    for (int t = 0; t < p.T; ++t) {
+      part.u[t][0] = -2.0;
+      part.u[t][1] = 0.0;
+      model->step(part.x[t].data(), part.u[t].data(), p.dt, part.x[t + 1].data());
+    }
+    bad.has_duals = false;
+    const Certificate cert = certify(p, bad, alpha, runner, CertifySettings{});
+    CHECK(cert.agents[0].warm_gain > 0.1);  // braking for 0.5 s loses more than 10 cm of progress
+    CHECK(cert.nash_gap_warm > kNashGapTolerance);
+    CHECK(cert.agents[1].warm_gain < 0.5);  // agent 1 only gains what the changed attraction gives
   }
-  bad.has_duals = false;
-  const Certificate cert = certify(p, bad, alpha, runner, CertifySettings{});
-  CHECK(cert.agents[0].warm_gain > 0.1);  // braking for 0.5 s loses more than 10 cm of progress
-  CHECK(cert.nash_gap_warm > kNashGapTolerance);
-  CHECK(cert.agents[1].warm_gain < 0.5);  // agent 1 only gains what the changed attraction gives
 }

@@ -269,6 +269,43 @@ TEST_CASE("rapid bench writes one entry per (ego, agents) with the ego's solve t
   CHECK(rapid("bench --ego nope").code == 2);
 }
 
+TEST_CASE("rapid bench --solver a,b: the others solve the closed loop's very problems") {
+  const fs::path path = scratch_dir() / "bench_solvers.json";
+  const Run r =
+      rapid("bench --agents 2 --solver ipm,ipopt --track oval --steps 8 --json " + path.string());
+  REQUIRE_MESSAGE(r.code == 0, r.err);
+  CHECK(contains(r.out, "ipopt / ipm"));
+  const json d = json::parse(slurp(path));
+  REQUIRE(d["results"].size() == 1);
+  const json& solvers = d["results"][0]["solvers"];
+  REQUIRE(solvers.size() == 2);
+  CHECK(solvers[0]["solver"] == "ipm");
+  CHECK(solvers[0]["closed_loop"] == true);
+  CHECK(solvers[1]["solver"] == "ipopt");
+  CHECK(solvers[1]["closed_loop"] == false);
+  // One re-solve per solve of the ego (at least one per step), the same count for both.
+  CHECK(solvers[0]["solves"].get<int>() >= 8);
+  CHECK(solvers[1]["solves"] == solvers[0]["solves"]);
+  for (const json& s : solvers) {
+    for (const char* k : {"median", "p90", "p99", "max"}) CHECK(s["solve_ms"][k].is_number());
+    CHECK(s["per_iteration_ms"].get<double>() > 0);
+  }
+  // Both solve these easy problems, to the same optimum.
+  CHECK(solvers[1]["both_converged"] == solvers[0]["solves"]);
+  CHECK(solvers[1]["same_objective"] == solvers[1]["both_converged"]);
+  CHECK(d["solver_median_ratios"].size() == 1);
+  CHECK(d["machine"]["load_start"].is_number());
+
+  const Run bad = rapid("bench --agents 2 --solver ipm,mumps --steps 2");
+  CHECK(bad.code == 2);
+  CHECK(contains(bad.err, "unknown solver 'mumps'"));
+  CHECK(rapid("bench --agents 2 --solver ipm,ipm --steps 2").code == 2);
+  const Run sim = rapid("sim --track oval --planners reactive --max-steps 2 --solver nope");
+  CHECK(sim.code == 2);
+  CHECK(contains(sim.err, "unknown solver 'nope'"));
+  CHECK(rapid("sim --track oval --planners reactive --max-steps 2 --solver ipm").code == 0);
+}
+
 TEST_CASE("track files work wherever a track name does; a malformed file exits 2") {
   const std::string kidney = std::string(RAPID_TEST_DATA_DIR) + "/kidney.csv";
   const Run show = rapid("tracks show " + kidney + " --json");

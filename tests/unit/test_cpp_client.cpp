@@ -196,7 +196,9 @@ TEST_CASE("plan: a solved plan, keep-alive, and the error cases") {
   REQUIRE(traj.states.size() == 6);
   CHECK(traj.controls.size() == 5);
   CHECK(traj.states[0] == req.states["ego"]);
-  CHECK(plan->nash_gap.has_value());
+  REQUIRE(plan->nash_gap.has_value());
+  if (plan->nash_gap->certified) CHECK(plan->nash_gap->max < 1e-4);  // kNashGapTolerance
+  CHECK((plan->solver == "ipopt" || plan->solver == "ipm"));
   CHECK(plan->progress.count("opp") == 1);
 
   // The reactive drone's own plan, over the same connection, many times.

@@ -81,7 +81,11 @@ TEST_CASE("race definitions: defaults filled, round trip exact") {
 TEST_CASE("race definitions: every planner option is read and written back") {
   // Each option away from its default: what GET /api/v1/races/{id} and the race log write
   // (io::planner_options_json) is what POST /api/v1/races reads, field for field.
+  const auto not_default = rapid::solver::PlannerOptions{}.solver == rapid::solver::SolverKind::ipm
+                               ? rapid::solver::SolverKind::ipopt
+                               : rapid::solver::SolverKind::ipm;
   const Json planner = {{"horizon", 7},
+                        {"solver", rapid::solver::to_string(not_default)},
                         {"dt", 0.05},
                         {"d_min", 0.4},
                         {"safety_margin", 0.15},
@@ -133,6 +137,12 @@ TEST_CASE("race definitions: every error names its field") {
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
                         "planner": {"horizon": 0}})"),
                422, "out_of_range", "planner.horizon");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"solver": "mumps"}})"),
+               422, "out_of_range", "planner.solver");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"solver": 1}})"),
+               400, "invalid_type", "planner.solver");
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
                         "planner": {"horizon": 1000000}})"),
                422, "out_of_range", "planner.horizon");

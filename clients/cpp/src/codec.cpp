@@ -239,6 +239,7 @@ PlanResponse plan_from(const json& j) {
   r.status = j.at("status").get<std::string>();
   r.fallback = value_or(j, "fallback", false);
   r.reason = value_or<std::string>(j, "reason", "");
+  r.solver = value_or<std::string>(j, "solver", "");
   r.solver_status = value_or<std::string>(j, "solver_status", "");
   r.alpha = value_or(j, "alpha", 0.0);
   r.solve_ms = value_or(j, "solve_ms", 0.0);
@@ -254,6 +255,7 @@ PlanResponse plan_from(const json& j) {
   if (auto it = j.find("nash_gap"); it != j.end() && it->is_object()) {
     NashGap g;
     g.max = value_or(*it, "max", 0.0);
+    g.certified = value_or(*it, "certified", false);
     if (it->contains("per_agent")) g.per_agent = number_map((*it)["per_agent"]);
     r.nash_gap = std::move(g);
   }

@@ -12,6 +12,7 @@ nlohmann::json planner_options_json(const solver::PlannerOptions& o) {
                         {"active_threshold_m2", o.active_threshold_m2},
                         {"attract_inside_margin", o.attract_inside_margin},
                         {"deadline_ms", o.deadline_ms},
+                        {"solver", solver::to_string(o.solver)},
                         {"max_iterations", o.max_iterations},
                         {"tolerance", o.tolerance},
                         {"warm_start", o.warm_start},

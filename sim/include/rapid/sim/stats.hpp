@@ -6,7 +6,7 @@ namespace rapid::sim {
 
 struct Summary {
   int count = 0;
-  double mean = 0, std = 0, median = 0, p90 = 0, max = 0, min = 0;
+  double mean = 0, std = 0, median = 0, p90 = 0, p99 = 0, max = 0, min = 0;
 };
 
 // Population std; percentiles by linear interpolation between order statistics. Empty -> zeros.

@@ -1,11 +1,23 @@
 #pragma once
 // Settings shared by every planner of a race. Aggregate with commented defaults; validate() lists
 // every field error at once.
+#include <string>
 #include <vector>
 
 #include "rapid/solver/error.hpp"
 
 namespace rapid::solver {
+
+// The NLP solver of every solve a planner makes: its plan, the soft retry, SE-IBR's rounds and
+// the certificate's best responses.
+enum class SolverKind {
+  ipopt,  // Ipopt 3.11 with MUMPS: the reference (docs/solver_judge.md)
+  ipm,    // RAPID's own stage-wise interior-point solver (docs/solver_ipm.md)
+};
+inline constexpr SolverKind kSolverKinds[] = {SolverKind::ipopt, SolverKind::ipm};
+const char* to_string(SolverKind kind);
+bool parse_solver_kind(const std::string& text, SolverKind* out);
+std::string solver_kind_names();  // "ipopt, ipm": for messages and help texts
 
 struct PlannerOptions {
   int horizon = 5;     // T, steps per plan (the paper: 5)
@@ -42,9 +54,12 @@ struct PlannerOptions {
   // Real-time use: wall-time budget of one solve [ms]; 0 = none. Simulations leave it 0 and rely on
   // max_iterations, so a seeded race gives the same result whatever the machine's load.
   double deadline_ms = 0;
-  int max_iterations = 60;  // Ipopt iteration cap per solve
-  double tolerance = 1e-6;  // Ipopt tol
-  bool warm_start = true;   // shift the previous solution (primal and duals) one step
+  SolverKind solver = SolverKind::ipopt;
+  int max_iterations = 60;  // iteration cap per solve (either solver)
+  // Ipopt's tol. The ipm solver stops at its own test (IpmOptions: the judge's E <= 1e-6), not at
+  // this one.
+  double tolerance = 1e-6;
+  bool warm_start = true;  // shift the previous solution (primal and duals) one step
 
   // Pairs of agents whose initial distance exceeds d_min + 2 * (v_max * horizon * dt) + this
   // margin cannot meet within the horizon: their collision constraints are not built [m].

@@ -20,15 +20,16 @@ const char* to_string(PlannerKind kind);
 bool parse_planner_kind(const std::string& text, PlannerKind* out);
 
 namespace detail {
-class SolveObserver;  // src/ipopt_runner.hpp
+class SolveObserver;  // src/solve_types.hpp
 }
 
 struct RaceSetup {
   std::shared_ptr<const Track> track;
   std::vector<AgentSpec> agents;  // race order; every request lists states in this order
   PlannerOptions options;
-  // Recording only (the judge's corpus, tests/judge): sees every solve of the planners made from
-  // this setup. Null in production; it never changes a plan.
+  // Recording and measuring only (the judge's corpus, tests/judge; solver_comparison.hpp for
+  // benchmarks): sees every solve of the planners made from this setup. Null in production; it
+  // never changes a plan.
   std::shared_ptr<detail::SolveObserver> solve_observer;
   std::vector<Error> validate() const;
 };
@@ -105,8 +106,11 @@ struct Certificate {
 struct PlanResult {
   PlanStatus status = PlanStatus::solved;
   FallbackReason reason = FallbackReason::none;
-  bool fallback = false;      // status != solved
-  std::string solver_status;  // Ipopt's own status of the solve whose plan came back
+  bool fallback = false;                  // status != solved
+  SolverKind solver = SolverKind::ipopt;  // what ran every solve of this step (options.solver)
+  // The solver's own status of the solve whose plan came back (Ipopt's return status, or the
+  // ipm solver's: converged, iteration_limit, time_limit, infeasible, restoration_failed, error).
+  std::string solver_status;
   // The nominal problem failed and the soft one was solved after it (iterations count both).
   bool retried = false;
   int iterations = 0;  // Ipopt iterations of every solve of this step

@@ -170,6 +170,7 @@ struct Progress {
 
 struct NashGap {
   double max = 0;
+  bool certified = false;  // every warm best response converged and max < tolerance
   std::map<std::string, double> per_agent;
 };
 
@@ -180,7 +181,8 @@ struct PlanResponse {
       status;  // solved | solved_relaxed | fallback_iterate | fallback_shifted | fallback_brake
   bool fallback = false;
   std::string reason;  // none | time_limit | iteration_limit | infeasible | solver_error | ...
-  std::string solver_status;
+  std::string solver;  // the race's planner.solver: ipopt | ipm
+  std::string solver_status;  // that solver's own status
   double alpha = 0, solve_ms = 0;
   int iterations = 0;
   double constraint_violation = 0, plan_violation = 0;
