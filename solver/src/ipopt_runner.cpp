@@ -74,12 +74,12 @@ void apply_options(Ipopt::IpoptApplication& app, const SolveSettings& s) {
     // small, with small pushes off the bounds, so Ipopt stays where the previous solution was.
     o.SetStringValue("warm_start_init_point", "yes");
     o.SetStringValue("mu_strategy", "monotone");
-    o.SetNumericValue("mu_init", 1e-6);
-    o.SetNumericValue("warm_start_bound_push", 1e-6);
-    o.SetNumericValue("warm_start_bound_frac", 1e-6);
-    o.SetNumericValue("warm_start_slack_bound_push", 1e-6);
-    o.SetNumericValue("warm_start_slack_bound_frac", 1e-6);
-    o.SetNumericValue("warm_start_mult_bound_push", 1e-6);
+    o.SetNumericValue("mu_init", s.warm_mu_init);
+    o.SetNumericValue("warm_start_bound_push", s.warm_bound_push);
+    o.SetNumericValue("warm_start_bound_frac", s.warm_bound_push);
+    o.SetNumericValue("warm_start_slack_bound_push", s.warm_bound_push);
+    o.SetNumericValue("warm_start_slack_bound_frac", s.warm_bound_push);
+    o.SetNumericValue("warm_start_mult_bound_push", s.warm_bound_push);
   } else {
     o.SetStringValue("warm_start_init_point", "no");
     o.SetStringValue("mu_strategy", "adaptive");

@@ -71,6 +71,8 @@ SolveReport SolveRunner::solve_ipm(OcpTnlp& problem, const SolveSettings& settin
   }
   IpmOptions options;
   options.max_iterations = settings.max_iterations;
+  options.warm_mu_init = settings.warm_mu_init;
+  options.warm_bound_push = settings.warm_bound_push;
   options.deadline = settings.deadline;
   const IpmResult q = ipm_solve(problem.problem(), start, options, *ipm_);
   SolveReport r;

@@ -20,6 +20,12 @@ const char* to_string(SolvePurpose purpose);
 
 struct SolveSettings {
   bool warm = false;  // start from the given primal-dual point (Ipopt's warm_start_init_point)
+  // With `warm`, either solver: the barrier parameter it starts at and its push of x, the slacks
+  // and the multipliers off their bounds. Small, so that the solve stays where the previous
+  // solution was (the planners' warm start). The judge's check of ipm's points starts Ipopt
+  // smaller still (rapid_judge check --ipopt-from-ipm --warm-mu).
+  double warm_mu_init = 1e-6;
+  double warm_bound_push = 1e-6;
   int max_iterations = 60;
   // Ipopt only: its tol, and a stop at its "acceptable" level (acceptable_tol 1e-4 for 5
   // iterations; the judge's reference solves turn it off, docs/solver_judge.md). The ipm solver

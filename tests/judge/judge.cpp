@@ -14,6 +14,7 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <random>
 #include <set>
 
@@ -472,7 +473,8 @@ int check(const std::string& folder, int every, int max_iterations, double tol,
 // Our interior-point solver (solver/src/ipm) from each recorded start at the problem's own
 // (production) iteration cap, beside the reference, solve by solve (interleaved: the same load).
 int check_ipm(const std::string& folder, int every, int max_iterations, double tol,
-              bool list_failures, const std::string& linear, bool warm_check) {
+              bool list_failures, const std::string& linear, bool warm_check,
+              std::optional<double> warm_mu) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   auto corpus = io::load_corpus(folder, every);
@@ -493,7 +495,7 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
     std::vector<double> warm_it, warm_moved;
   };
   std::map<std::string, Acc> by;
-  json failures = json::array();
+  json failures = json::array(), warm_misses = json::array();
   for (const auto& e : corpus->entries) {
     auto a0 = Clock::now();
     const io::ReferenceResult r = io::reference_solve(e, runner, max_iterations, tol);
@@ -519,11 +521,17 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
       io::CorpusEntry w = e;
       w.start = q.point;
       w.has_duals = w.warm = true;
-      const io::ReferenceResult rw = io::reference_solve(w, runner, max_iterations, tol);
+      const io::ReferenceResult rw = io::reference_solve(w, runner, max_iterations, tol, warm_mu);
       ws_iterations = rw.iterations;
       for (size_t i = 0; i < q.point.x.size(); ++i)
         ws_moved = std::max(ws_moved, std::abs(rw.point.x[i] - q.point.x[i]));
     }
+    if (ws_iterations >= 0 && !(ws_iterations <= 5 && ws_moved <= 1e-5))
+      warm_misses.push_back({{"id", e.id},
+                             {"reference_solved", ref_ok},
+                             {"E", k.value},
+                             {"ipopt_iterations", ws_iterations},
+                             {"moved", ws_moved}});
     std::vector<std::string> labels = e.labels;
     labels.push_back("all");
     for (const auto& l : labels) {
@@ -606,6 +614,10 @@ int check_ipm(const std::string& folder, int every, int max_iterations, double t
   out["every"] = every;
   out["linear_solver"] = linear;
   out["reference_tol"] = tol;
+  if (warm_check) {
+    out["ipopt_from_ipm_warm_mu"] = warm_mu ? *warm_mu : sd::SolveSettings{}.warm_mu_init;
+    out["ipopt_from_ipm_misses"] = warm_misses;
+  }
   out["wall_s"] = std::chrono::duration<double>(Clock::now() - t0).count();
   if (list_failures) out["failures"] = failures;
   std::cout << out.dump(2) << "\n";
@@ -640,9 +652,15 @@ int main(int argc, char** argv) {
   chk->add_flag("--ipopt-from-ipm", warm_check,
                 "with --solver ipm: Ipopt warm-started at each of ipm's solved points (iterations, "
                 "how far it moves)");
+  double warm_mu = 0;
+  chk->add_option("--warm-mu", warm_mu,
+                  "with --ipopt-from-ipm: Ipopt's initial mu and bound pushes there (default: the "
+                  "planners' warm start, 1e-6)")
+      ->check(CLI::PositiveNumber);
   CLI11_PARSE(app, argc, argv);
   if (rec->parsed()) return record(out, kidney, quick);
   if (solver == "ipm")
-    return check_ipm(folder, every, max_iterations, tol, failures, linear, warm_check);
+    return check_ipm(folder, every, max_iterations, tol, failures, linear, warm_check,
+                     warm_mu > 0 ? std::optional<double>(warm_mu) : std::nullopt);
   return check(folder, every, max_iterations, tol, failures);
 }

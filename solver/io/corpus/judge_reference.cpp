@@ -9,7 +9,7 @@ namespace rapid::io {
 namespace sd = solver::detail;
 
 ReferenceResult reference_solve(const CorpusEntry& e, sd::IpoptRunner& runner, int max_iterations,
-                                double tolerance) {
+                                double tolerance, std::optional<double> warm_mu) {
   Ipopt::SmartPtr<sd::OcpTnlp> tnlp = new sd::OcpTnlp(e.problem);
   tnlp->set_start_flat(e.start.x, e.start.z_l, e.start.z_u, e.start.lambda, e.has_duals);
   sd::SolveSettings s;
@@ -17,6 +17,7 @@ ReferenceResult reference_solve(const CorpusEntry& e, sd::IpoptRunner& runner, i
   s.max_iterations = max_iterations;
   s.tolerance = tolerance;
   s.acceptable_stop = false;
+  if (warm_mu) s.warm_mu_init = s.warm_bound_push = *warm_mu;
   const sd::SolveReport r = runner.solve(tnlp, s);
   ReferenceResult out;
   out.status = r.status;
