@@ -43,6 +43,12 @@ target_link_libraries(test_store PRIVATE rapid_doctest_main rapid::store doctest
                                          SQLite::SQLite3 Threads::Threads)
 add_test(NAME test_store COMMAND test_store)
 
+# Micro-benchmark of our interior-point solver over corpus problems (not a test): prints JSON.
+add_executable(bench_ipm bench/bench_ipm.cpp)
+target_link_libraries(bench_ipm PRIVATE rapid::corpus rapid::solver)
+target_include_directories(bench_ipm PRIVATE ${PROJECT_SOURCE_DIR}/solver/src)
+target_compile_definitions(bench_ipm PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
+
 # Micro-benchmark of the store's hot path (not a test): prints JSON.
 add_executable(bench_store bench/bench_store.cpp)
 target_link_libraries(bench_store PRIVATE rapid::store)
