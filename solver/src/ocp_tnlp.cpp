@@ -4,6 +4,7 @@
 #include <IpIpoptData.hpp>
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 
 namespace rapid::solver::detail {
 
@@ -25,6 +26,76 @@ double OcpKkt::residual() const {
 }
 
 OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
+  init();
+}
+
+void OcpTnlp::reset(const OcpProblem& problem) {
+  assign_problem(problem);
+  max_slack_ = 0;
+  frames_valid_ = false;
+  start_has_duals_ = false;
+  deadline_.reset();
+  finalized_ = deadline_hit_ = false;
+  solution_ = OcpSolution{};
+  objective_ = 0;
+  kkt_ = OcpKkt{};
+  solver_return_ = Ipopt::INTERNAL_ERROR;
+  iterations_ = 0;
+  init();
+}
+
+void OcpTnlp::assign_problem(const OcpProblem& p) {
+  // Every field of OcpProblem is copied here: a new one must be too.
+  static_assert(sizeof(OcpProblem) == 4 * sizeof(double) + 6 * sizeof(std::vector<int>));
+  OcpProblem& q = problem_;
+  q.T = p.T;
+  q.dt = p.dt;
+  q.track = p.track;
+  q.soft_penalty = p.soft_penalty;
+  q.pair_costs = p.pair_costs;  // vectors of plain values: copy-assignment reuses capacity
+  q.collisions = p.collisions;
+  q.linear_costs = p.linear_costs;
+  q.half_planes = p.half_planes;
+  // Agents and obstacles own storage (x0, s_hint, p): the ones held go to the spare lists and
+  // each new one is copied into a spare one (an agent into one with the same state size, so its
+  // x0 keeps its storage); a fresh one only when none is left.
+  for (auto& a : q.agents) spare_agents_.push_back(std::move(a));
+  q.agents.clear();
+  for (const OcpAgent& a : p.agents) {
+    const auto it = std::find_if(spare_agents_.rbegin(), spare_agents_.rend(),
+                                 [&](const OcpAgent& s) { return s.x0.size() == a.x0.size(); });
+    if (it == spare_agents_.rend()) {
+      q.agents.emplace_back();
+    } else {
+      q.agents.push_back(std::move(*it));
+      spare_agents_.erase(std::next(it).base());
+    }
+    q.agents.back() = a;
+  }
+  for (auto& o : q.obstacles) spare_obstacles_.push_back(std::move(o));
+  q.obstacles.clear();
+  for (const OcpObstacle& o : p.obstacles) {
+    if (spare_obstacles_.empty()) {
+      q.obstacles.emplace_back();
+    } else {
+      q.obstacles.push_back(std::move(spare_obstacles_.back()));
+      spare_obstacles_.pop_back();
+    }
+    q.obstacles.back() = o;
+  }
+}
+
+// From the constructor (empty buffers) and reset() (buffers of an earlier problem: cleared, so
+// that the state is the constructor's).
+void OcpTnlp::init() {
+  layout_.clear();
+  soft_rows_.clear();
+  jac_rows_.clear();
+  jac_cols_.clear();
+  hess_rows_.clear();
+  hess_cols_.clear();
+  frames_.clear();
+  scratch_.clear();
   const int T = problem_.T;
   int offset = 0, row = 0;
   layout_.resize(problem_.agents.size());

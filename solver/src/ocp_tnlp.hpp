@@ -22,6 +22,11 @@ struct OcpKkt {
 class OcpTnlp final : public Ipopt::TNLP {
  public:
   explicit OcpTnlp(const OcpProblem& problem);
+  // Re-initialises this object for `problem`: afterwards it is as OcpTnlp(problem) would be (no
+  // start, not finalized), but every buffer is reused, the copy of the problem included (an
+  // agent's into one of the same state size), so nothing is allocated once problems as large
+  // were seen: the interior-point solver's workspace keeps one (solver/src/ipm).
+  void reset(const OcpProblem& problem);
 
   int num_variables() const { return n_ + static_cast<int>(soft_rows_.size()); }
   // Largest slack of the soft rows at the last solution (0: no nominal constraint violated).
@@ -122,6 +127,8 @@ class OcpTnlp final : public Ipopt::TNLP {
   const TrackFrame& frame(int k, int t) const { return frames_[k * (problem_.T + 1) + t]; }
   void update_frames(const double* x, bool new_x);
   void build_structure();
+  void init();                                     // the constructor's work on problem_
+  void assign_problem(const OcpProblem& problem);  // problem_ = problem, reusing storage (reset)
 
   OcpProblem problem_;
   std::vector<AgentLayout> layout_;
@@ -144,6 +151,9 @@ class OcpTnlp final : public Ipopt::TNLP {
   OcpKkt kkt_;
   Ipopt::SolverReturn solver_return_ = Ipopt::INTERNAL_ERROR;
   int iterations_ = 0;
+  // reset(): agents and obstacles of earlier problems, kept for their storage.
+  std::vector<OcpAgent> spare_agents_;
+  std::vector<OcpObstacle> spare_obstacles_;
 };
 
 }  // namespace rapid::solver::detail

@@ -1,17 +1,28 @@
 #include "ipm_linear.hpp"
 
+#include <algorithm>
+
 namespace rapid::solver::detail {
 
 void CondensedSystem::set_zero(const StageLayout& L) {
-  H.resize(L.T + 1);
-  AB.resize(L.T);
-  for (int t = 0; t <= L.T; ++t) {
-    const int k = L.nx[t] + L.nu[t];
-    H[t].setZero(k, k);
-    if (t < L.T) AB[t].setZero(L.nx[t + 1], k);
+  while (static_cast<int>(H.size()) > L.T + 1) H.pop_back();  // views: nothing to free
+  while (static_cast<int>(H.size()) < L.T + 1) H.emplace_back(nullptr, 0, 0);
+  while (static_cast<int>(AB.size()) > L.T) AB.pop_back();
+  while (static_cast<int>(AB.size()) < L.T) AB.emplace_back(nullptr, 0, 0);
+  for (int pass = 0; pass < 2; ++pass) {
+    arena_.begin(pass == 0);
+    for (int t = 0; t <= L.T; ++t) {
+      const int k = L.nx[t] + L.nu[t];
+      rebind(H[t], arena_.take(k * k), k, k);
+      if (t < L.T) rebind(AB[t], arena_.take(L.nx[t + 1] * k), L.nx[t + 1], k);
+    }
+    rebind(b, arena_.take(L.n), L.n);
+    rebind(e, arena_.take(L.m), L.m);
   }
-  b.setZero(L.n);
-  e.setZero(L.m);
+  for (auto& h : H) h.setZero();
+  for (auto& a : AB) a.setZero();
+  b.setZero();
+  e.setZero();
 }
 
 Eigen::MatrixXd CondensedSystem::dense_H(const StageLayout& L) const {
@@ -55,8 +66,8 @@ bool DenseKktSolver::factor(const StageLayout& L, const CondensedSystem& s, doub
   return llt_.info() == Eigen::Success;
 }
 
-bool DenseKktSolver::substitute(const StageLayout& L, const CondensedSystem& s, Eigen::VectorXd& d,
-                                Eigen::VectorXd& y) {
+bool DenseKktSolver::substitute(const StageLayout& L, const CondensedSystem& s,
+                                Eigen::Ref<Eigen::VectorXd> d, Eigen::Ref<Eigen::VectorXd> y) {
   const int nX = static_cast<int>(xs_.size());
   p_.setZero(L.n);
   const Eigen::VectorXd px = lu_.solve(s.e);
@@ -72,9 +83,53 @@ bool DenseKktSolver::substitute(const StageLayout& L, const CondensedSystem& s, 
   return d.allFinite() && y.allFinite();
 }
 
+void RiccatiKktSolver::bind(const StageLayout& L) {
+  const int T = L.T;
+  st_.resize(T + 1);  // views: a smaller T frees nothing, a larger one within capacity allocates
+  int max_nx = 0, max_nu = 0;
+  for (int t = 0; t <= T; ++t) {
+    max_nx = std::max(max_nx, L.nx[t]);
+    max_nu = std::max(max_nu, L.nu[t]);
+  }
+  for (int pass = 0; pass < 2; ++pass) {
+    arena_.begin(pass == 0);
+    for (int t = 0; t <= T; ++t) {
+      Stage& g = st_[t];
+      const int nx = L.nx[t], nu = L.nu[t], nx1 = t < T ? L.nx[t + 1] : 0;
+      rebind(g.Q, arena_.take(nx * nx), nx, nx);
+      rebind(g.S, arena_.take(nu * nx), nu, nx);
+      rebind(g.R, arena_.take(nu * nu), nu, nu);
+      rebind(g.A, arena_.take(nx1 * nx), nx1, nx);
+      rebind(g.B, arena_.take(nx1 * nu), nx1, nu);
+      rebind(g.P, arena_.take(nx * nx), nx, nx);
+      rebind(g.K, arena_.take(nu * nx), nu, nx);
+      rebind(g.PA, arena_.take(nx1 * nx), nx1, nx);
+      rebind(g.PB, arena_.take(nx1 * nu), nx1, nu);
+      rebind(g.q, arena_.take(nx), nx);
+      rebind(g.r, arena_.take(nu), nu);
+      rebind(g.c, arena_.take(nx1), nx1);
+      rebind(g.p, arena_.take(nx), nx);
+      rebind(g.k, arena_.take(nu), nu);
+      rebind(g.h, arena_.take(nx1), nx1);
+    }
+    // Full capacity; substitute() re-views them at each stage's size.
+    rebind(dx_, arena_.take(max_nx), max_nx);
+    rebind(du_, arena_.take(max_nu), max_nu);
+    rebind(next_, arena_.take(max_nx), max_nx);
+    rebind(tmp_, arena_.take(max_nx), max_nx);
+  }
+}
+
+// The Cholesky factor L of R, in R's lower triangle: rhs <- R^-1 rhs, as Eigen's LLT::solve.
+template <class M>
+void llt_solve_in_place(const MatView& L, M&& rhs) {
+  L.triangularView<Eigen::Lower>().solveInPlace(rhs);
+  L.adjoint().triangularView<Eigen::Upper>().solveInPlace(rhs);
+}
+
 bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, double delta_w) {
   const int T = L.T;
-  st_.resize(T + 1);
+  bind(L);
   for (int t = 0; t <= T; ++t) {
     Stage& g = st_[t];
     const int nx = L.nx[t], nu = L.nu[t];
@@ -101,9 +156,8 @@ bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, do
       // A_t, B_t block diagonal by agent: agent k's rows (its x_{t+1}) meet only its own x_t and
       // u_t columns.
       const Stage& n = st_[t + 1];
-      const int nx1 = L.nx[t + 1];
-      g.PA.setZero(nx1, L.nx[t]);
-      g.PB.setZero(nx1, L.nu[t]);
+      g.PA.setZero();
+      g.PB.setZero();
       const int K = static_cast<int>(L.agent_nx.size());
       for (int k = 0, ro = 0, xo = 0, uo = 0; k < K; ++k) {
         const int nr = L.agent_nx[k], nc = t > 0 ? L.agent_nx[k] : 0, nu = L.agent_nu[t][k];
@@ -132,23 +186,27 @@ bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, do
       }
     }
     if (g.R.rows() > 0) {
-      g.llt.compute(g.R);
-      if (g.llt.info() != Eigen::Success) return false;
-      g.K = -g.llt.solve(g.S);
+      // In place: R becomes its factor (the same arithmetic as Eigen::LLT on a copy).
+      Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(g.R);
+      if (llt.info() != Eigen::Success) return false;
+      g.K = g.S;
+      llt_solve_in_place(g.R, g.K);
+      g.K = -g.K;
       g.P = g.Q;
       g.P.noalias() += g.S.transpose() * g.K;
     } else {
-      g.K.resize(0, g.Q.rows());
       g.P = g.Q;
     }
-    g.P = 0.5 * (g.P + g.P.transpose()).eval();
+    // Symmetrised: P <- (P + P^T) / 2, entry by entry (no temporary).
+    for (Eigen::Index j = 0; j < g.P.cols(); ++j)
+      for (Eigen::Index i = 0; i <= j; ++i) g.P(i, j) = g.P(j, i) = 0.5 * (g.P(i, j) + g.P(j, i));
     if (!g.P.allFinite()) return false;
   }
   return true;
 }
 
 bool RiccatiKktSolver::substitute(const StageLayout& L, const CondensedSystem& s,
-                                  Eigen::VectorXd& d, Eigen::VectorXd& y) {
+                                  Eigen::Ref<Eigen::VectorXd> d, Eigen::Ref<Eigen::VectorXd> y) {
   const int T = L.T;
   for (int t = T; t >= 0; --t) {
     Stage& g = st_[t];
@@ -164,30 +222,39 @@ bool RiccatiKktSolver::substitute(const StageLayout& L, const CondensedSystem& s
       g.r.noalias() += g.B.transpose() * g.h;
     }
     if (nu > 0) {
-      g.k = -g.llt.solve(g.r);
+      g.k = g.r;
+      llt_solve_in_place(g.R, g.k);
+      g.k = -g.k;
       g.p = g.q;
       g.p.noalias() += g.S.transpose() * g.k;
     } else {
-      g.k.resize(0);
       g.p = g.q;
     }
   }
-  d.resize(L.n);
-  y.resize(L.m);
-  dx_.resize(0);
+  if (d.size() != L.n || y.size() != L.m) return false;
+  // dx_, du_, next_, tmp_ hold their capacity; the stage's sizes are views of their heads.
+  int nxt = 0;  // dx_'s size: x_t's (none at t = 0)
   for (int t = 0; t <= T; ++t) {
     const Stage& g = st_[t];
-    du_ = g.k;
-    du_.noalias() += g.K * dx_;
-    d.segment(L.offset[t], L.nx[t]) = dx_;
-    d.segment(L.offset[t] + L.nx[t], L.nu[t]) = du_;
+    const auto dx = dx_.head(nxt);
+    auto du = du_.head(L.nu[t]);
+    du = g.k;
+    du.noalias() += g.K * dx;
+    d.segment(L.offset[t], L.nx[t]) = dx;
+    d.segment(L.offset[t] + L.nx[t], L.nu[t]) = du;
     if (t < T) {
-      next_ = g.c;
-      next_.noalias() += g.A * dx_;
-      next_.noalias() += g.B * du_;
+      const int nx1 = L.nx[t + 1];
+      auto next = next_.head(nx1);
+      next = g.c;
+      next.noalias() += g.A * dx;
+      next.noalias() += g.B * du;
       const Stage& n = st_[t + 1];
-      y.segment(L.row[t], L.nx[t + 1]) = -(n.P * next_ + n.p);
-      dx_ = next_;
+      auto tmp = tmp_.head(nx1);
+      tmp.noalias() = n.P * next;
+      tmp += n.p;
+      y.segment(L.row[t], nx1) = -tmp;
+      dx_.head(nx1) = next;
+      nxt = nx1;
     }
   }
   return d.allFinite() && y.allFinite();

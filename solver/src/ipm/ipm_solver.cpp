@@ -95,9 +95,20 @@ namespace {
 // One solve's state; all buffers are the workspace's.
 class Solver {
  public:
-  Solver(const OcpProblem& p, const IpmOptions& o, IpmWorkspace& w) : nlp_(p), o_(o), w_(w) {}
+  Solver(OcpTnlp& nlp, const IpmOptions& o, IpmWorkspace& w)
+      : nlp_(nlp),
+        o_(o),
+        w_(w),
+        var_time_(w.var_time),
+        row_ptr_(w.row_ptr),
+        row_idx_(w.row_idx),
+        stage_(w.stage),
+        row_stage_(w.row_stage),
+        rd_(w.rd),
+        rs_(w.rs),
+        keep_(w.keep) {}
 
-  IpmResult run(const IpmStart& start);
+  void run(const IpmStart& start, IpmResult& res);
 
  private:
   bool setup(const IpmStart& start);
@@ -108,19 +119,17 @@ class Solver {
   bool factor_solve();
   double barrier_phi(double f, const std::vector<double>& x, const std::vector<double>& s) const;
 
-  OcpTnlp nlp_;
+  OcpTnlp& nlp_;
   const IpmOptions& o_;
   IpmWorkspace& w_;
   int n_ = 0, m_ = 0, nnz_j_ = 0, nnz_h_ = 0, nf_ = 0, mi_ = 0;
   double mu_ = 0, delta_w_last_ = 0, delta_w_ = 0;
-  std::vector<int> var_time_;
-  std::vector<int> row_ptr_, row_idx_;  // inequality rows' Jacobian entries (CSR over ineq index)
-  std::vector<int> stage_, row_stage_;  // stage of each free position, of each dynamics row
-  std::vector<double> rd_, rs_;         // d(x) - s and the slack stationarity with mu
-  struct Kept {                         // the step before second-order corrections
-    Eigen::VectorXd dx, ds, dy, dzl, dzu, dvl, dvu, b, e;
-    std::vector<double> rd;
-  } keep_;
+  // The workspace's (names of the solver's own).
+  std::vector<int>& var_time_;
+  std::vector<int>&row_ptr_, &row_idx_;  // inequality rows' Jacobian entries (CSR over ineq index)
+  std::vector<int>&stage_, &row_stage_;  // stage of each free position, of each dynamics row
+  std::vector<double>&rd_, &rs_;         // d(x) - s and the slack stationarity with mu
+  IpmWorkspace::Kept& keep_;             // the step before second-order corrections
 };
 
 bool Solver::setup(const IpmStart& start) {
@@ -166,7 +175,11 @@ bool Solver::setup(const IpmStart& start) {
   const OcpProblem& P = nlp_.problem();
   const int T = P.T;
   const int K = static_cast<int>(P.agents.size());
-  std::vector<int> off(K), nx(K), nu(K), dyn(K);
+  std::vector<int>&off = W.agent_off, &nx = W.agent_nx, &nu = W.agent_nu, &dyn = W.agent_dyn;
+  off.assign(K, 0);
+  nx.assign(K, 0);
+  nu.assign(K, 0);
+  dyn.assign(K, 0);
   int o = 0, r = 0;
   for (int k = 0; k < K; ++k) {
     nx[k] = P.agents[k].model->nx();
@@ -184,7 +197,9 @@ bool Solver::setup(const IpmStart& start) {
       for (int c = 0; c < nx[k]; ++c) var_time_[off[k] + t * (nx[k] + nu[k]) + nu[k] + c] = t + 1;
     }
   // Slacks: the stage of their row (any agent variable in it).
-  std::vector<int> slack_t(n_ - n_agents, T), row_t(m_, -1);
+  std::vector<int>&slack_t = W.slack_t, &row_t = W.row_t;
+  slack_t.assign(n_ - n_agents, T);
+  row_t.assign(m_, -1);
   for (int e = 0; e < nnz_j_; ++e)
     if (W.jc[e] < n_agents) row_t[W.jr[e]] = std::max(row_t[W.jr[e]], var_time_[W.jc[e]]);
   for (int e = 0; e < nnz_j_; ++e)
@@ -199,8 +214,11 @@ bool Solver::setup(const IpmStart& start) {
   L.row.assign(T, 0);
   W.free_pos.assign(n_, -1);
   L.agent_nx = nx;
-  L.agent_nu.assign(T, std::vector<int>(K, 0));
-  std::vector<int> agent_of_pos(n_, -1);  // -1: a slack
+  // Rows and entries beyond T, K are kept (their storage serves a larger problem later).
+  if (static_cast<int>(L.agent_nu.size()) < T) L.agent_nu.resize(T);
+  for (int t = 0; t < T; ++t) L.agent_nu[t].assign(K, 0);
+  std::vector<int>& agent_of_pos = W.agent_of_pos;  // -1: a slack
+  agent_of_pos.assign(n_, -1);
   int pos = 0;
   for (int t = 0; t <= T; ++t) {
     L.offset[t] = pos;
@@ -237,7 +255,8 @@ bool Solver::setup(const IpmStart& start) {
   for (int j = 0; j < m_; ++j)
     if ((W.gl[j] == W.gu[j]) != (W.eq_pos[j] >= 0)) return false;  // only dynamics are equalities
   W.ineq_rows.clear();
-  std::vector<int> ineq_of(m_, -1);
+  std::vector<int>& ineq_of = W.ineq_of;
+  ineq_of.assign(m_, -1);
   for (int j = 0; j < m_; ++j)
     if (W.eq_pos[j] < 0) {
       ineq_of[j] = static_cast<int>(W.ineq_rows.size());
@@ -250,7 +269,8 @@ bool Solver::setup(const IpmStart& start) {
   for (int i = 0; i < mi_; ++i) row_ptr_[i + 1] += row_ptr_[i];
   row_idx_.assign(row_ptr_[mi_], 0);
   {
-    std::vector<int> fill(row_ptr_.begin(), row_ptr_.end() - 1);
+    std::vector<int>& fill = W.fill;
+    fill.assign(row_ptr_.begin(), row_ptr_.end() - 1);
     for (int e = 0; e < nnz_j_; ++e)
       if (ineq_of[W.jr[e]] >= 0 && W.free_pos[W.jc[e]] >= 0) row_idx_[fill[ineq_of[W.jr[e]]]++] = e;
   }
@@ -301,7 +321,10 @@ bool Solver::setup(const IpmStart& start) {
     if (has_lo(W.xl[i])) W.zl[i] = warm ? std::max(start.z_l[i], push) : 1.0;
     if (has_hi(W.xu[i])) W.zu[i] = warm ? std::max(start.z_u[i], push) : 1.0;
   }
-  W.y = warm ? start.lambda : std::vector<double>(m_, 0.0);
+  if (warm)
+    W.y = start.lambda;
+  else
+    W.y.assign(m_, 0.0);
   W.g.resize(m_);
   W.grad.resize(n_);
   W.gt.resize(m_);
@@ -355,10 +378,12 @@ bool Solver::eval_at(const std::vector<double>& x, const std::vector<double>& s,
 
 bool Solver::factor_solve() {
   auto& W = w_;
+  W.d.resize(W.layout.n);
+  W.dy.resize(W.layout.m);
+  Eigen::Map<Eigen::VectorXd> d(W.d.data(), W.layout.n), dy(W.dy.data(), W.layout.m);
   auto attempt = [&](double dw) {
-    return o_.linear_solver == IpmLinearSolver::dense
-               ? W.dense.solve(W.layout, W.sys, dw, W.d, W.dy)
-               : W.riccati.solve(W.layout, W.sys, dw, W.d, W.dy);
+    return o_.linear_solver == IpmLinearSolver::dense ? W.dense.solve(W.layout, W.sys, dw, d, dy)
+                                                      : W.riccati.solve(W.layout, W.sys, dw, d, dy);
   };
   delta_w_ = 0;
   if (attempt(0.0)) return true;
@@ -375,25 +400,33 @@ bool Solver::factor_solve() {
 
 }  // namespace
 
-IpmResult Solver::run(const IpmStart& start) {
-  IpmResult res;
+void Solver::run(const IpmStart& start, IpmResult& res) {
   auto& W = w_;
-  if (!o_.validate().empty() || !setup(start)) {
-    res.status = IpmStatus::error;
-    return res;
-  }
+  res.status = IpmStatus::error;
+  res.objective = 0;
+  res.iterations = 0;
+  res.trace.clear();
+  res.point.x.clear();
+  res.point.z_l.clear();
+  res.point.z_u.clear();
+  res.point.lambda.clear();
+  if (!o_.validate().empty()) return;
+  // Entries: one per iteration, one more per return from restoration (at most one per two).
+  res.trace.reserve(2 * static_cast<size_t>(o_.max_iterations) + 2);
+  W.filter.reserve(2 * static_cast<size_t>(o_.max_iterations) + 2);
+  if (!setup(start)) return;
   const StageLayout& L = W.layout;
   CondensedSystem& S = W.sys;
   double f = 0, theta = 0, phi = 0;
-  if (!eval_at(W.x, W.s, &f, &theta, &phi)) {
-    res.status = IpmStatus::error;
-    return res;
-  }
+  if (!eval_at(W.x, W.s, &f, &theta, &phi)) return;
   W.g = W.gt;
   const double theta_max = 1e4 * std::max(1.0, theta), theta_min = 1e-4 * std::max(1.0, theta);
   W.filter.clear();
-  W.dx_flat.setZero(n_);
-  std::vector<double> gphi_x(n_), sl(mi_), su(mi_);
+  W.dx_flat.assign(n_, 0.0);
+  std::vector<double>&gphi_x = W.gphi_x, &sl = W.sl, &su = W.su;
+  gphi_x.assign(n_, 0.0);
+  sl.assign(mi_, 0.0);
+  su.assign(mi_, 0.0);
   int iter = 0;
   double alpha_pr = 0, alpha_du = 0;
   int ls_trials = 0;
@@ -592,8 +625,8 @@ IpmResult Solver::run(const IpmStart& start) {
       break;
     }
     // Back to the flat layout; the eliminated parts of the step.
-    auto recover = [&](Eigen::VectorXd& dx, Eigen::VectorXd& ds) {
-      dx.setZero(n_);
+    auto recover = [&](std::vector<double>& dx, std::vector<double>& ds) {
+      dx.assign(n_, 0.0);
       for (int i = 0; i < n_; ++i)
         if (W.free_pos[i] >= 0) dx[i] = W.d[W.free_pos[i]];
       ds.resize(mi_);
@@ -614,8 +647,8 @@ IpmResult Solver::run(const IpmStart& start) {
         const int j = W.ineq_rows[i];
         W.dyd[j] = W.sigma_s[i] * W.ds[i] + rs_[i];
       }
-      W.dzl.setZero(n_);
-      W.dzu.setZero(n_);
+      W.dzl.assign(n_, 0.0);
+      W.dzu.assign(n_, 0.0);
       amax = 1.0;
       az = 1.0;
       for (int i = 0; i < n_; ++i) {
@@ -634,8 +667,8 @@ IpmResult Solver::run(const IpmStart& start) {
           if (W.dzu[i] < 0) az = std::min(az, -tau * W.zu[i] / W.dzu[i]);
         }
       }
-      W.dvl.setZero(mi_);
-      W.dvu.setZero(mi_);
+      W.dvl.assign(mi_, 0.0);
+      W.dvu.assign(mi_, 0.0);
       for (int i = 0; i < mi_; ++i) {
         const int j = W.ineq_rows[i];
         const double dsi = W.ds[i];
@@ -727,8 +760,8 @@ IpmResult Solver::run(const IpmStart& start) {
         keep_.dzu = W.dzu;
         keep_.dvl = W.dvl;
         keep_.dvu = W.dvu;
-        keep_.b = S.b;
-        keep_.e = S.e;
+        keep_.b.assign(S.b.data(), S.b.data() + S.b.size());
+        keep_.e.assign(S.e.data(), S.e.data() + S.e.size());
         keep_.rd = rd_;
         double a_soc = alpha, th_old = theta;
         for (int p = 0; p < o_.max_soc && !accepted; ++p) {
@@ -737,16 +770,17 @@ IpmResult Solver::run(const IpmStart& start) {
           for (int i = 0; i < mi_; ++i) {
             rd_[i] = a_soc * rd_[i] + (W.gt[W.ineq_rows[i]] - st[i]);
           }
-          S.b = keep_.b;
+          std::copy(keep_.b.begin(), keep_.b.end(), S.b.data());
           for (int i = 0; i < mi_; ++i) {
             const double w = W.sigma_s[i] * (rd_[i] - keep_.rd[i]);
             for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q)
               S.b[W.free_pos[W.jc[row_idx_[q]]]] -= W.jac[row_idx_[q]] * w;
           }
           // The matrix is unchanged: the last factorisation serves.
+          Eigen::Map<Eigen::VectorXd> d(W.d.data(), L.n), dy(W.dy.data(), L.m);
           const bool solved = o_.linear_solver == IpmLinearSolver::dense
-                                  ? W.dense.substitute(L, S, W.d, W.dy)
-                                  : W.riccati.substitute(L, S, W.d, W.dy);
+                                  ? W.dense.substitute(L, S, d, dy)
+                                  : W.riccati.substitute(L, S, d, dy);
           if (!solved) break;
           double am = 1, azs = 1;
           parts(am, azs);
@@ -776,8 +810,8 @@ IpmResult Solver::run(const IpmStart& start) {
         W.dzu = keep_.dzu;
         W.dvl = keep_.dvl;
         W.dvu = keep_.dvu;
-        S.b = keep_.b;
-        S.e = keep_.e;
+        std::copy(keep_.b.begin(), keep_.b.end(), S.b.data());
+        std::copy(keep_.e.begin(), keep_.e.end(), S.e.data());
         rd_ = keep_.rd;
       }
       alpha *= 0.5;
@@ -805,9 +839,12 @@ IpmResult Solver::run(const IpmStart& start) {
       for (int r = 0; r < kMaxRestorationSteps && iter < o_.max_iterations && !back && !stuck;
            ++r) {
         assemble(true);
+        W.d.resize(L.n);
+        W.dy.resize(L.m);
+        Eigen::Map<Eigen::VectorXd> d(W.d.data(), L.n), dy(W.dy.data(), L.m);
         const bool solved = o_.linear_solver == IpmLinearSolver::dense
-                                ? W.dense.solve(L, S, 0.0, W.d, W.dy)
-                                : W.riccati.solve(L, S, 0.0, W.d, W.dy);
+                                ? W.dense.solve(L, S, 0.0, d, dy)
+                                : W.riccati.solve(L, S, 0.0, d, dy);
         if (!solved) break;
         double am = 1, azr = 1;
         parts(am, azr);
@@ -869,17 +906,30 @@ IpmResult Solver::run(const IpmStart& start) {
   }
   res.iterations = iter;
   res.objective = f;
-  res.point.x = W.x;
+  res.point.x = W.x;  // copy-assignment: the result's capacity is reused
   res.point.z_l = W.zl;
   res.point.z_u = W.zu;
   res.point.lambda = W.y;
-  return res;
+}
+
+IpmWorkspace::IpmWorkspace() = default;
+IpmWorkspace::~IpmWorkspace() = default;
+
+void ipm_solve(const OcpProblem& problem, const IpmStart& start, const IpmOptions& options,
+               IpmWorkspace& workspace, IpmResult& result) {
+  if (workspace.nlp)
+    workspace.nlp->reset(problem);
+  else
+    workspace.nlp = std::make_unique<OcpTnlp>(problem);
+  Solver solver(*workspace.nlp, options, workspace);
+  solver.run(start, result);
 }
 
 IpmResult ipm_solve(const OcpProblem& problem, const IpmStart& start, const IpmOptions& options,
                     IpmWorkspace& workspace) {
-  Solver solver(problem, options, workspace);
-  return solver.run(start);
+  IpmResult result;
+  ipm_solve(problem, start, options, workspace, result);
+  return result;
 }
 
 }  // namespace rapid::solver::detail

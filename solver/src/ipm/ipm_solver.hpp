@@ -10,9 +10,13 @@
 // bound. Fixed variables (x_L = x_U) are parameters: held at their bound, their z are 0.
 //
 // Pure: Eigen only, no files, threads or statics; every per-solve buffer lives in the caller's
-// IpmWorkspace (not yet allocation-free: see docs/solver_ipm.md).
+// IpmWorkspace (one per thread). Real time: with the Riccati factorisation (the default), a solve
+// into a caller-owned IpmResult allocates nothing once the workspace and the result have seen the
+// largest sizes (agents, rows, horizon, iteration cap), also when smaller problems come between;
+// tests/unit/test_ipm_realtime.cpp counts it. The dense reference factorisation allocates.
 #include <Eigen/Core>
 #include <chrono>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -83,10 +87,12 @@ struct IpmIteration {
 
 struct IpmResult {
   IpmStatus status = IpmStatus::error;
-  NlpPoint point;  // x, z_L, z_U, lambda as kkt_error takes them
+  NlpPoint point;  // x, z_L, z_U, lambda as kkt_error takes them (empty after an error at setup)
   double objective = 0;
   int iterations = 0;
-  std::vector<IpmIteration> trace;  // one entry per iteration
+  // One entry per iteration (and one more per return from restoration); capacity for
+  // 2 max_iterations + 2 is reserved at the start of a solve.
+  std::vector<IpmIteration> trace;
 };
 
 // The start: primal x (flat, size n), duals when has_duals (else z = 1, lambda from the slack
@@ -98,12 +104,24 @@ struct IpmStart {
   bool warm = false;
 };
 
-// Every per-solve buffer: owned by the caller, reused between solves (one per thread).
+class OcpTnlp;
+
+// Every per-solve buffer: owned by the caller, reused between solves (one per thread). Every
+// buffer's capacity only grows (a high-water mark): nothing is freed when a smaller problem
+// follows a larger one. Not copyable or movable (views into its own storage).
 struct IpmWorkspace {
+  IpmWorkspace();
+  ~IpmWorkspace();
+  IpmWorkspace(const IpmWorkspace&) = delete;
+  IpmWorkspace& operator=(const IpmWorkspace&) = delete;
+
   StageLayout layout;
   CondensedSystem sys;
   DenseKktSolver dense;
   RiccatiKktSolver riccati;
+  // The evaluator (OcpTnlp's exact derivatives): built at the first solve, re-initialised in
+  // place for every later problem (OcpTnlp::reset).
+  std::unique_ptr<OcpTnlp> nlp;
   // Flat (agent-major) problem data and iterates.
   std::vector<double> xl, xu, gl, gu, x, zl, zu, y, g, grad, jac, hess, xt, gt;
   std::vector<int> jr, jc, hr, hc;
@@ -111,10 +129,23 @@ struct IpmWorkspace {
   std::vector<int> eq_pos;     // row -> dynamics row in stage order (-1: inequality)
   std::vector<int> ineq_rows;  // inequality rows; slack s_i belongs to ineq_rows[i]
   std::vector<double> s, vl, vu, st;
-  Eigen::VectorXd d, dy, dx_flat, ds, dyd, dzl, dzu, dvl, dvu, sigma_s, rhs_s;
+  // The step: d, dy in stage order (the factorisations' output), the rest flat.
+  std::vector<double> d, dy, dx_flat, ds, dyd, dzl, dzu, dvl, dvu, sigma_s;
   std::vector<std::pair<double, double>> filter;
+  // The solver's index maps and scratch (ipm_solver.cpp).
+  std::vector<int> var_time, row_ptr, row_idx, stage, row_stage;
+  std::vector<int> agent_off, agent_nx, agent_nu, agent_dyn, slack_t, row_t, agent_of_pos, ineq_of,
+      fill;
+  std::vector<double> rd, rs, gphi_x, sl, su;
+  struct Kept {  // the step before second-order corrections
+    std::vector<double> dx, ds, dy, dzl, dzu, dvl, dvu, b, e, rd;
+  } keep;
 };
 
+// Solves into `result` (the caller's; its vectors keep their capacity between solves).
+void ipm_solve(const OcpProblem& problem, const IpmStart& start, const IpmOptions& options,
+               IpmWorkspace& workspace, IpmResult& result);
+// The same into a new IpmResult (allocates it).
 IpmResult ipm_solve(const OcpProblem& problem, const IpmStart& start, const IpmOptions& options,
                     IpmWorkspace& workspace);
 
