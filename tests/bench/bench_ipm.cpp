@@ -75,7 +75,7 @@ int main(int argc, char** argv) {
     double best = 1e300;
     for (int r = 0; r < reps; ++r) {
       const auto t0 = Clock::now();
-      res = sd::ipm_solve(e.problem, start, opt, ws);
+      sd::ipm_solve(e.problem, start, opt, ws, res);  // into the caller's result
       best = std::min(best, std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
     }
     const int status = static_cast<int>(res.status);

@@ -5,6 +5,16 @@
 namespace rapid::solver::detail {
 
 void CondensedSystem::set_zero(const StageLayout& L) {
+  if (L.nx == bound_nx_ && L.nu == bound_nu_ && L.m == bound_m_) {
+    for (auto& h : H) h.setZero();
+    for (auto& a : AB) a.setZero();
+    b.setZero();
+    e.setZero();
+    return;
+  }
+  bound_nx_ = L.nx;  // copy-assignment: capacity reused
+  bound_nu_ = L.nu;
+  bound_m_ = L.m;
   while (static_cast<int>(H.size()) > L.T + 1) H.pop_back();  // views: nothing to free
   while (static_cast<int>(H.size()) < L.T + 1) H.emplace_back(nullptr, 0, 0);
   while (static_cast<int>(AB.size()) > L.T) AB.pop_back();
@@ -84,6 +94,9 @@ bool DenseKktSolver::substitute(const StageLayout& L, const CondensedSystem& s,
 }
 
 void RiccatiKktSolver::bind(const StageLayout& L) {
+  if (L.nx == bound_nx_ && L.nu == bound_nu_) return;
+  bound_nx_ = L.nx;  // copy-assignment: capacity reused
+  bound_nu_ = L.nu;
   const int T = L.T;
   st_.resize(T + 1);  // views: a smaller T frees nothing, a larger one within capacity allocates
   int max_nx = 0, max_nu = 0;

@@ -89,6 +89,8 @@ struct CondensedSystem {
 
  private:
   Arena arena_;
+  std::vector<int> bound_nx_, bound_nu_;  // the shapes bound (set_zero rebinds when they change)
+  int bound_m_ = -1;
 };
 
 // The reference: x = states are eliminated through J's (invertible) state columns, the reduced
@@ -153,8 +155,9 @@ class RiccatiKktSolver {
     VecView q{nullptr, 0}, r{nullptr, 0}, c{nullptr, 0}, p{nullptr, 0}, k{nullptr, 0},
         h{nullptr, 0};
   };
-  void bind(const StageLayout& L);  // the views for L's shapes
+  void bind(const StageLayout& L);  // the views for L's shapes (when they changed)
   std::vector<Stage> st_;
+  std::vector<int> bound_nx_, bound_nu_;  // the shapes bound
   VecView dx_{nullptr, 0}, du_{nullptr, 0}, next_{nullptr, 0}, tmp_{nullptr, 0};
   Arena arena_;
 };
