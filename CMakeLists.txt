@@ -8,6 +8,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(RAPID_BUILD_TESTS "Build the test suite" ON)
 option(RAPID_ASAN "Build with AddressSanitizer and UBSan" OFF)
+option(RAPID_TSAN "Build with ThreadSanitizer (preset tsan: the ipm tests only, scripts/test_tsan.sh)" OFF)
 option(RAPID_FUZZ "Build the libFuzzer targets (clang; instruments every library)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -25,6 +26,11 @@ endif()
 if(RAPID_ASAN)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(RAPID_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
 endif()
 
 find_package(PkgConfig REQUIRED)

@@ -835,9 +835,15 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         if (has_lo(W.gl[j])) W.vl[i] = mu_ / (W.s[i] - W.gl[j]);
         if (has_hi(W.gu[j])) W.vu[i] = mu_ / (W.gu[j] - W.s[i]);
       }
-      bool back = false, stuck = false;
+      bool back = false, stuck = false, late = false;
       for (int r = 0; r < kMaxRestorationSteps && iter < o_.max_iterations && !back && !stuck;
            ++r) {
+        // Up to kMaxRestorationSteps iterations here: the deadline is checked at each (after the
+        // first, so a restoration always moves).
+        if (r > 0 && o_.deadline && std::chrono::steady_clock::now() >= *o_.deadline) {
+          late = true;
+          break;
+        }
         assemble(true);
         W.d.resize(L.n);
         W.dy.resize(L.m);
@@ -884,7 +890,9 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         back = !in_filter && theta <= 0.9 * theta_r;
       }
       if (back) continue;
-      res.status = iter >= o_.max_iterations ? IpmStatus::iteration_limit : IpmStatus::infeasible;
+      res.status = late                        ? IpmStatus::time_limit
+                   : iter >= o_.max_iterations ? IpmStatus::iteration_limit
+                                               : IpmStatus::infeasible;
       break;
     }
     if (!accepted) {
