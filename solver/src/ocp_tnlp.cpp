@@ -4,7 +4,6 @@
 #include <IpIpoptData.hpp>
 #include <algorithm>
 #include <cmath>
-#include <iterator>
 
 namespace rapid::solver::detail {
 
@@ -58,28 +57,35 @@ void OcpTnlp::assign_problem(const OcpProblem& p) {
   q.half_planes = p.half_planes;
   // Agents and obstacles own storage (x0, s_hint, p): the ones held go to the spare lists and
   // each new one is copied into a spare one (an agent into one with the same state size, so its
-  // x0 keeps its storage); a fresh one only when none is left.
+  // x0 keeps its storage; of those, the one with the most room), a fresh one only when none is
+  // left.
   for (auto& a : q.agents) spare_agents_.push_back(std::move(a));
   q.agents.clear();
   for (const OcpAgent& a : p.agents) {
-    const auto it = std::find_if(spare_agents_.rbegin(), spare_agents_.rend(),
-                                 [&](const OcpAgent& s) { return s.x0.size() == a.x0.size(); });
-    if (it == spare_agents_.rend()) {
+    auto best = spare_agents_.end();
+    for (auto it = spare_agents_.begin(); it != spare_agents_.end(); ++it)
+      if (it->x0.size() == a.x0.size() &&
+          (best == spare_agents_.end() || it->s_hint.capacity() > best->s_hint.capacity()))
+        best = it;
+    if (best == spare_agents_.end()) {
       q.agents.emplace_back();
     } else {
-      q.agents.push_back(std::move(*it));
-      spare_agents_.erase(std::next(it).base());
+      q.agents.push_back(std::move(*best));
+      spare_agents_.erase(best);
     }
     q.agents.back() = a;
   }
   for (auto& o : q.obstacles) spare_obstacles_.push_back(std::move(o));
   q.obstacles.clear();
   for (const OcpObstacle& o : p.obstacles) {
-    if (spare_obstacles_.empty()) {
+    auto best = std::max_element(
+        spare_obstacles_.begin(), spare_obstacles_.end(),
+        [](const OcpObstacle& u, const OcpObstacle& v) { return u.p.capacity() < v.p.capacity(); });
+    if (best == spare_obstacles_.end()) {
       q.obstacles.emplace_back();
     } else {
-      q.obstacles.push_back(std::move(spare_obstacles_.back()));
-      spare_obstacles_.pop_back();
+      q.obstacles.push_back(std::move(*best));
+      spare_obstacles_.erase(best);
     }
     q.obstacles.back() = o;
   }
