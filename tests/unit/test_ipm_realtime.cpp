@@ -218,6 +218,41 @@ TEST_CASE("ipm: no allocation inside ipm_solve once the largest sizes were seen"
                  << allocations << " allocations)");
 }
 
+TEST_CASE("ipm: a workspace moved keeps its storage; the one moved from still solves") {
+  auto corpus = io::load_corpus(kCorpus, 7);
+  REQUIRE(corpus);
+  std::vector<const io::CorpusEntry*> set = varied(*corpus, 1);
+  REQUIRE(set.size() >= 8);
+  std::vector<IpmResult> alone(set.size());
+  IpmWorkspace a;
+  for (size_t i = 0; i < set.size(); ++i)
+    ipm_solve(set[i]->problem, start_of(*set[i]), options_of(*set[i]), a, alone[i]);
+  IpmWorkspace b(std::move(a));
+  IpmWorkspace c;
+  c = std::move(b);
+  IpmResult r;  // its own high-water mark first (through another workspace)
+  {
+    IpmWorkspace other;
+    for (size_t i = 0; i < set.size(); ++i)
+      ipm_solve(set[i]->problem, start_of(*set[i]), options_of(*set[i]), other, r);
+  }
+  long allocations = 0;
+  for (size_t i = set.size(); i-- > 0;) {
+    const IpmStart start = start_of(*set[i]);
+    const IpmOptions opt = options_of(*set[i]);
+    t_allocations = 0;
+    t_counting = true;
+    ipm_solve(set[i]->problem, start, opt, c, r);
+    t_counting = false;
+    allocations += t_allocations;
+    CAPTURE(set[i]->id);
+    CHECK(same(r, alone[i]));
+    ipm_solve(set[i]->problem, start, opt, a, r);  // moved from: binds its buffers again
+    CHECK(same(r, alone[i]));
+  }
+  if (RAPID_COUNT_ALLOCATIONS) CHECK(allocations == 0);
+}
+
 TEST_CASE("ipm: solves on several threads at once give the answers of the same solves alone") {
   auto corpus = io::load_corpus(kCorpus, 7);
   REQUIRE(corpus);

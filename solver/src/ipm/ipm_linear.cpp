@@ -130,6 +130,7 @@ void RiccatiKktSolver::bind(const StageLayout& L) {
     rebind(du_, arena_.take(max_nu), max_nu);
     rebind(next_, arena_.take(max_nx), max_nx);
     rebind(tmp_, arena_.take(max_nx), max_nx);
+    rebind(sym_, arena_.take(max_nx * max_nx), max_nx * max_nx);
   }
 }
 
@@ -210,9 +211,10 @@ bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, do
     } else {
       g.P = g.Q;
     }
-    // Symmetrised: P <- (P + P^T) / 2, entry by entry (no temporary).
-    for (Eigen::Index j = 0; j < g.P.cols(); ++j)
-      for (Eigen::Index i = 0; i <= j; ++i) g.P(i, j) = g.P(j, i) = 0.5 * (g.P(i, j) + g.P(j, i));
+    // Symmetrised: P <- (P + P^T) / 2 through the scratch (P + P^T reads P transposed).
+    MatView sum(sym_.data(), g.P.rows(), g.P.cols());
+    sum = g.P + g.P.transpose();
+    g.P = 0.5 * sum;
     if (!g.P.allFinite()) return false;
   }
   return true;

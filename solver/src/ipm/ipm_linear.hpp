@@ -72,7 +72,9 @@ struct StageLayout {
 };
 
 // The system by stage blocks (no n x n storage): H's stage blocks and J's stage rows on v_t.
-// Views into the system's own storage, sized by set_zero(); not copyable (views of its own).
+// Views into the system's own storage, sized by set_zero(). Not copyable (views of its own);
+// movable: the storage's heap block moves with it, and the moved-from one binds again at its
+// next set_zero().
 struct CondensedSystem {
   std::vector<MatView> H;   // t = 0..T: (nx_t + nu_t) square, symmetric (both triangles)
   std::vector<MatView> AB;  // t = 0..T-1: nx_{t+1} x (nx_t + nu_t), = -[A_t B_t]
@@ -86,6 +88,20 @@ struct CondensedSystem {
   CondensedSystem() = default;
   CondensedSystem(const CondensedSystem&) = delete;
   CondensedSystem& operator=(const CondensedSystem&) = delete;
+  CondensedSystem(CondensedSystem&& o) noexcept { *this = std::move(o); }
+  CondensedSystem& operator=(CondensedSystem&& o) noexcept {
+    H = std::move(o.H);
+    AB = std::move(o.AB);
+    rebind(b, o.b.data(), o.b.size());
+    rebind(e, o.e.data(), o.e.size());
+    arena_ = std::move(o.arena_);
+    bound_nx_ = std::move(o.bound_nx_);
+    bound_nu_ = std::move(o.bound_nu_);
+    bound_m_ = o.bound_m_;
+    o.bound_nx_.clear();  // o binds again at its next use
+    o.bound_m_ = -1;
+    return *this;
+  }
 
  private:
   Arena arena_;
@@ -145,6 +161,21 @@ class RiccatiKktSolver {
   RiccatiKktSolver() = default;
   RiccatiKktSolver(const RiccatiKktSolver&) = delete;
   RiccatiKktSolver& operator=(const RiccatiKktSolver&) = delete;
+  // Movable as CondensedSystem: the views stay valid, the moved-from one binds again.
+  RiccatiKktSolver(RiccatiKktSolver&& o) noexcept { *this = std::move(o); }
+  RiccatiKktSolver& operator=(RiccatiKktSolver&& o) noexcept {
+    st_ = std::move(o.st_);
+    bound_nx_ = std::move(o.bound_nx_);
+    bound_nu_ = std::move(o.bound_nu_);
+    rebind(dx_, o.dx_.data(), o.dx_.size());
+    rebind(du_, o.du_.data(), o.du_.size());
+    rebind(next_, o.next_.data(), o.next_.size());
+    rebind(tmp_, o.tmp_.data(), o.tmp_.size());
+    rebind(sym_, o.sym_.data(), o.sym_.size());
+    arena_ = std::move(o.arena_);
+    o.bound_nx_.clear();
+    return *this;
+  }
 
  private:
   struct Stage {
@@ -159,6 +190,7 @@ class RiccatiKktSolver {
   std::vector<Stage> st_;
   std::vector<int> bound_nx_, bound_nu_;  // the shapes bound
   VecView dx_{nullptr, 0}, du_{nullptr, 0}, next_{nullptr, 0}, tmp_{nullptr, 0};
+  VecView sym_{nullptr, 0};  // max nx^2: the symmetrisation's scratch
   Arena arena_;
 };
 

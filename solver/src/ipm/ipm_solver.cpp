@@ -922,6 +922,8 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
 
 IpmWorkspace::IpmWorkspace() = default;
 IpmWorkspace::~IpmWorkspace() = default;
+IpmWorkspace::IpmWorkspace(IpmWorkspace&&) noexcept = default;
+IpmWorkspace& IpmWorkspace::operator=(IpmWorkspace&&) noexcept = default;
 
 void ipm_solve(const OcpProblem& problem, const IpmStart& start, const IpmOptions& options,
                IpmWorkspace& workspace, IpmResult& result) {

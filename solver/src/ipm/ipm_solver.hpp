@@ -108,12 +108,14 @@ class OcpTnlp;
 
 // Every per-solve buffer: owned by the caller, reused between solves (one per thread). Every
 // buffer's capacity only grows (a high-water mark): nothing is freed when a smaller problem
-// follows a larger one. Not copyable or movable (views into its own storage).
+// follows a larger one. Movable, not copyable (views into its own storage).
 struct IpmWorkspace {
   IpmWorkspace();
   ~IpmWorkspace();
   IpmWorkspace(const IpmWorkspace&) = delete;
   IpmWorkspace& operator=(const IpmWorkspace&) = delete;
+  IpmWorkspace(IpmWorkspace&&) noexcept;
+  IpmWorkspace& operator=(IpmWorkspace&&) noexcept;
 
   StageLayout layout;
   CondensedSystem sys;
