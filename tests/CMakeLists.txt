@@ -30,6 +30,9 @@ target_compile_definitions(test_judge PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_
 rapid_add_test(test_ipm)
 target_link_libraries(test_ipm PRIVATE rapid::corpus)
 target_compile_definitions(test_ipm PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
+rapid_add_test(test_ipm_realtime)
+target_link_libraries(test_ipm_realtime PRIVATE rapid::corpus Threads::Threads)
+target_compile_definitions(test_ipm_realtime PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
 target_link_libraries(test_derivatives PRIVATE PkgConfig::IPOPT rapid::corpus)
 target_compile_definitions(test_derivatives PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
 target_link_libraries(test_certificate PRIVATE PkgConfig::IPOPT)
@@ -42,6 +45,12 @@ add_executable(test_store unit/test_store.cpp)
 target_link_libraries(test_store PRIVATE rapid_doctest_main rapid::store doctest::doctest
                                          SQLite::SQLite3 Threads::Threads)
 add_test(NAME test_store COMMAND test_store)
+
+# Micro-benchmark of our interior-point solver over corpus problems (not a test): prints JSON.
+add_executable(bench_ipm bench/bench_ipm.cpp)
+target_link_libraries(bench_ipm PRIVATE rapid::corpus rapid::solver)
+target_include_directories(bench_ipm PRIVATE ${PROJECT_SOURCE_DIR}/solver/src)
+target_compile_definitions(bench_ipm PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
 
 # Micro-benchmark of the store's hot path (not a test): prints JSON.
 add_executable(bench_store bench/bench_store.cpp)

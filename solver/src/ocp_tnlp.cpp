@@ -25,6 +25,83 @@ double OcpKkt::residual() const {
 }
 
 OcpTnlp::OcpTnlp(const OcpProblem& problem) : problem_(problem) {
+  init();
+}
+
+void OcpTnlp::reset(const OcpProblem& problem) {
+  assign_problem(problem);
+  max_slack_ = 0;
+  frames_valid_ = false;
+  start_has_duals_ = false;
+  deadline_.reset();
+  finalized_ = deadline_hit_ = false;
+  solution_ = OcpSolution{};
+  objective_ = 0;
+  kkt_ = OcpKkt{};
+  solver_return_ = Ipopt::INTERNAL_ERROR;
+  iterations_ = 0;
+  init();
+}
+
+void OcpTnlp::assign_problem(const OcpProblem& p) {
+  // Every field of OcpProblem is copied here: a new one must be too.
+  static_assert(sizeof(OcpProblem) == 4 * sizeof(double) + 6 * sizeof(std::vector<int>));
+  OcpProblem& q = problem_;
+  q.T = p.T;
+  q.dt = p.dt;
+  q.track = p.track;
+  q.soft_penalty = p.soft_penalty;
+  q.pair_costs = p.pair_costs;  // vectors of plain values: copy-assignment reuses capacity
+  q.collisions = p.collisions;
+  q.linear_costs = p.linear_costs;
+  q.half_planes = p.half_planes;
+  // Agents and obstacles own storage (x0, s_hint, p): the ones held go to the spare lists and
+  // each new one is copied into a spare one (an agent into one with the same state size, so its
+  // x0 keeps its storage; of those, the one with the most room), a fresh one only when none is
+  // left.
+  for (auto& a : q.agents) spare_agents_.push_back(std::move(a));
+  q.agents.clear();
+  for (const OcpAgent& a : p.agents) {
+    auto best = spare_agents_.end();
+    for (auto it = spare_agents_.begin(); it != spare_agents_.end(); ++it)
+      if (it->x0.size() == a.x0.size() &&
+          (best == spare_agents_.end() || it->s_hint.capacity() > best->s_hint.capacity()))
+        best = it;
+    if (best == spare_agents_.end()) {
+      q.agents.emplace_back();
+    } else {
+      q.agents.push_back(std::move(*best));
+      spare_agents_.erase(best);
+    }
+    q.agents.back() = a;
+  }
+  for (auto& o : q.obstacles) spare_obstacles_.push_back(std::move(o));
+  q.obstacles.clear();
+  for (const OcpObstacle& o : p.obstacles) {
+    auto best = std::max_element(
+        spare_obstacles_.begin(), spare_obstacles_.end(),
+        [](const OcpObstacle& u, const OcpObstacle& v) { return u.p.capacity() < v.p.capacity(); });
+    if (best == spare_obstacles_.end()) {
+      q.obstacles.emplace_back();
+    } else {
+      q.obstacles.push_back(std::move(*best));
+      spare_obstacles_.erase(best);
+    }
+    q.obstacles.back() = o;
+  }
+}
+
+// From the constructor (empty buffers) and reset() (buffers of an earlier problem: cleared, so
+// that the state is the constructor's).
+void OcpTnlp::init() {
+  layout_.clear();
+  soft_rows_.clear();
+  jac_rows_.clear();
+  jac_cols_.clear();
+  hess_rows_.clear();
+  hess_cols_.clear();
+  frames_.clear();
+  scratch_.clear();
   const int T = problem_.T;
   int offset = 0, row = 0;
   layout_.resize(problem_.agents.size());
