@@ -41,7 +41,7 @@ TrackFrame follow(const Track& track, const Eigen::VectorXd& x, double s_prev) {
 }
 
 bool offtrack(const TrackFrame& frame, double radius) {
-  const double tol = solver::kTrackEdgeTolerance;
+  const double tol = solver::kPositionTolerance;
   return frame.e > frame.w_left - radius + tol || frame.e < -(frame.w_right - radius) - tol;
 }
 

@@ -87,6 +87,14 @@ std::vector<Error> RaceSetup::validate() const {
 
 namespace detail {
 
+namespace {
+// A fallback plan (a stopped solve's iterate, the previous plan shifted) is used when it violates
+// no bound or constraint by more than this (unscaled: m, m/s, rad). Not 0: converged plans touch
+// active rows within the solvers' tolerances (ipm relaxes bounds by 1e-8 relative), so the
+// previous plan shifted and re-simulated is off by ~1e-8 (measured: 1.4e-8 to 1.6e-8).
+constexpr double kPlanTolerance = 1e-6;
+}  // namespace
+
 PlannerBase::PlannerBase(PlannerKind kind, const RaceSetup& setup, int ego)
     : kind_(kind), setup_(setup), ego_(ego), runner_(setup.options.solver) {
   runner_.set_observer(setup_.solve_observer.get());
@@ -183,7 +191,7 @@ OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0, bool* relaxed
   a.s_hint.assign(setup_.options.horizon + 1, s_[i].value_or(0.0));
   const TrackFrame fr = setup_.track->project(x0[0], x0[1], a.s_hint[0]);
   const double m0 = std::min(fr.w_left - fr.e, fr.w_right + fr.e);
-  if (m0 < a.limits.radius - kTrackEdgeTolerance && relaxed != nullptr) *relaxed = true;
+  if (m0 < a.limits.radius - kPositionTolerance && relaxed != nullptr) *relaxed = true;
   return a;
 }
 
@@ -230,7 +238,7 @@ void PlannerBase::add_collision(std::vector<OcpCollision>& rows, int a, Other b,
   // Already inside the margin (but not overlapping): from there d_min + margin can be out of
   // reach in the step or two before the row applies. Keep d_min hard and the margin as a soft
   // row, so the plan restores the margin when it can and never plans below d_min.
-  if (d0 >= o.d_min && d0 < d_req) {
+  if (d0 >= o.d_min && d0 < d_req - kPositionTolerance) {
     rows.back().soft = true;
     rows.push_back({a, b, t, o.d_min, false});
   }
@@ -265,7 +273,8 @@ PlannerBase::Solved PlannerBase::solve_problem(OcpProblem& problem, const OcpSol
       std::vector<double> x(out.tnlp->num_variables()), zl(x.size()), zu(x.size()),
           lam(out.tnlp->num_constraints());
       out.tnlp->pack(out.tnlp->solution(), x.data(), zl.data(), zu.data(), lam.data());
-      if (out.tnlp->violation(x.data()) <= 1e-6) out.usable = PlanStatus::fallback_iterate;
+      if (out.tnlp->violation(x.data()) <= kPlanTolerance)
+        out.usable = PlanStatus::fallback_iterate;
     }
   };
   // The soft problem: rows get slacks (ocp_problem.hpp); collisions too unless told otherwise.
@@ -394,7 +403,7 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
     if (last_plan_ && static_cast<int>(last_plan_->controls.size()) == opt.horizon) {
       Trajectory shifted = shifted_plan(track, model, lim, *last_plan_, x_ego, s0, opt.dt);
       if (trajectory_violation(track, model, lim, shifted, s0, opt.dt, built.predicted,
-                               opt.d_min) <= 1e-9) {
+                               opt.d_min) <= kPlanTolerance) {
         plan = std::move(shifted);
         result.status = PlanStatus::fallback_shifted;
       }
@@ -426,8 +435,8 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
     }
     // A snapshot that already violates a constraint explains the failure (or the relaxation).
     const TrackFrame fr = track.project(x_ego[0], x_ego[1], s0);
-    bool bad_start = built.relaxed_start || fr.w_left - fr.e < lim.radius - kTrackEdgeTolerance ||
-                     fr.w_right + fr.e < lim.radius - kTrackEdgeTolerance;
+    bool bad_start = built.relaxed_start || fr.w_left - fr.e < lim.radius - kPositionTolerance ||
+                     fr.w_right + fr.e < lim.radius - kPositionTolerance;
     for (const auto& o : built.predicted)
       bad_start |= (Eigen::Vector2d(x_ego[0], x_ego[1]) - o[0]).norm() < opt.d_min;
     if (bad_start) result.reason = FallbackReason::infeasible_start;

@@ -1,5 +1,7 @@
 #include "solve_runner.hpp"
 
+#include <algorithm>
+
 #include "kkt_error.hpp"
 
 namespace rapid::solver::detail {
@@ -60,7 +62,7 @@ SolveReport SolveRunner::solve(const Ipopt::SmartPtr<OcpTnlp>& problem,
 
 SolveReport SolveRunner::solve_ipm(OcpTnlp& problem, const SolveSettings& settings) {
   const auto t0 = std::chrono::steady_clock::now();
-  IpmStart start;
+  IpmStart& start = ipm_start_;
   start.x = problem.start_x();
   start.warm = settings.warm;
   start.has_duals = settings.warm && problem.start_has_duals();
@@ -74,13 +76,23 @@ SolveReport SolveRunner::solve_ipm(OcpTnlp& problem, const SolveSettings& settin
   options.warm_mu_init = settings.warm_mu_init;
   options.warm_bound_push = settings.warm_bound_push;
   options.deadline = settings.deadline;
-  const IpmResult q = ipm_solve(problem.problem(), start, options, *ipm_);
+  ipm_solve(problem.problem(), start, options, *ipm_, ipm_result_);
+  IpmResult& q = ipm_result_;
   SolveReport r;
   r.status = to_string(q.status);
   r.iterations = q.iterations;
   // A point of the right size (every status but a setup error has one): recorded as Ipopt's
   // final point is, with the residuals Ipopt reports (unscaled, max norm).
   if (q.point.x.size() == problem.start_x().size()) {
+    // ipm relaxes the bounds slightly (IpmOptions::bound_relax), so a variable may end up to
+    // ~1e-8 outside its own: put it back, as Ipopt does (its honor_original_bounds).
+    const int n = problem.num_variables(), m = problem.num_constraints();
+    xl_.resize(n);
+    xu_.resize(n);
+    gl_.resize(m);
+    gu_.resize(m);
+    problem.get_bounds_info(n, xl_.data(), xu_.data(), m, gl_.data(), gu_.data());
+    for (int i = 0; i < n; ++i) q.point.x[i] = std::clamp(q.point.x[i], xl_[i], xu_[i]);
     const KktError k = kkt_error(problem.problem(), q.point);
     OcpKkt kkt;
     kkt.constraint_violation = k.constraint_violation;

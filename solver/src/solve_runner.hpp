@@ -38,6 +38,10 @@ class SolveRunner {
   SolverKind kind_;
   std::unique_ptr<IpoptRunner> ipopt_;
   std::unique_ptr<IpmWorkspace> ipm_;
+  // ipm's start, result and the problem's bounds: kept, so that their capacity is reused.
+  IpmStart ipm_start_;
+  IpmResult ipm_result_;
+  std::vector<double> xl_, xu_, gl_, gu_;
   SolveObserver* observer_ = nullptr;
   double observer_ms_ = 0;
 };

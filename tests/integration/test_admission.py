@@ -29,8 +29,10 @@ class AdmissionTest(DaemonTestCase):
 
     def setUp(self) -> None:
         agents = [{"id": f"h{k}", "model": "dubins"} for k in range(10)]
+        # Heavy: 10 agents at horizon 50 on Ipopt (about a second a plan; the ipm solver takes
+        # a few tens of milliseconds, too little to hold the worker).
         self.heavy = self.client.create_race(track="oval", agents=agents,
-                                             planner={"horizon": 50})
+                                             planner={"horizon": 50, "solver": "ipopt"})
         grid = Track(self.client.track("oval")).grid(10, speed=2.0)
         self.heavy_states = {f"h{k}": grid[k] for k in range(10)}
         self.light = self.client.create_race(track="hairpin", agents=[

@@ -365,10 +365,12 @@ class ErrorTest(ErrorAssertions, DaemonTestCase):
         self.client.plan(race_id, {"a0": [0, -0.35, 1, 0], "a1": [-1.2, 0.35, 1, 0]})
 
     def test_race_busy_start_while_planning(self):
-        # A slow request (10 RAPID agents, long horizon) in flight, then `start`.
+        # A slow request (10 RAPID agents, long horizon, on Ipopt: the slower solver) in flight,
+        # then `start`.
         agents = [{"id": f"a{k}", "model": "dubins"} for k in range(10)]
         race_id = self.client.create_race(track="oval", agents=agents,
-                                          planner={"horizon": 40, "max_iterations": 3000})
+                                          planner={"horizon": 40, "max_iterations": 3000,
+                                                   "solver": "ipopt"})
         grid = Track(self.client.track("oval")).grid(10, speed=2.0)
         states = {f"a{k}": grid[k] for k in range(10)}
         seen = []
@@ -592,8 +594,10 @@ class LimitErrorTest(ErrorAssertions, unittest.TestCase):
         self.assertEqual(self.client.health()["status"], "ok")
 
     def test_too_many_requests(self):
+        # Slow plans (Ipopt, 6 agents, horizon 30) so that requests pile up.
         agents = [{"id": f"a{k}", "model": "dubins"} for k in range(6)]
-        race_id = self.client.create_race(track="oval", agents=agents, planner={"horizon": 30})
+        race_id = self.client.create_race(track="oval", agents=agents,
+                                          planner={"horizon": 30, "solver": "ipopt"})
         grid = Track(self.client.track("oval")).grid(6, speed=2.0)
         states = {f"a{k}": grid[k] for k in range(6)}
         results = []

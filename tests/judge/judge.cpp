@@ -321,6 +321,9 @@ int record(const std::string& out, const std::string& kidney, bool quick) {
         agents.push_back(a);
       }
       sv::PlannerOptions po;
+      // The corpus was recorded from Ipopt-driven races (tests/corpus, recorded at 79325f9):
+      // pinned, so that `record` regenerates it whatever the planners' default solver.
+      po.solver = sv::SolverKind::ipopt;
       po.horizon = 5;
       sm::SimOptions so;
       so.seed = seed;

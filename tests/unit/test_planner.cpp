@@ -741,6 +741,8 @@ TEST_CASE("after warm solves a cut-short solve falls back on the previous plan, 
       CHECK(res->fallback);
       CHECK(res->reason ==
             (by_deadline ? FallbackReason::time_limit : FallbackReason::iteration_limit));
+      CAPTURE(std::string(to_string(res->status)));
+      CAPTURE(res->plan_violation);
       CHECK((res->status == PlanStatus::fallback_shifted ||
              res->status == PlanStatus::fallback_iterate));
       const Trajectory& plan = *res->plans[0];

@@ -8,6 +8,14 @@
 
 namespace rapid::solver {
 
+// Positions within this of a limit count as at it [m]: an agent whose |e| is w - radius + 1e-7
+// is on the track, two agents d_min + safety_margin - 1e-7 apart are not inside the margin.
+// Converged plans touch active rows to within the solvers' tolerances (ipm's tight stop and its
+// bounds relaxed by 1e-8 relative), and the plant's integration rounds: plans sat within 1e-9 m
+// outside the track limit, were counted off the track and sent the next plan to the soft
+// problem. Collisions (d < d_min) are counted without it.
+inline constexpr double kPositionTolerance = 1e-6;
+
 struct AgentLimits {
   // Planar speed bound [m/s]. Dubins: a bound on the state v; quadrotor: on sqrt(vx^2 + vy^2).
   // The paper gives the leader 2.4 and the follower 2.5 (simulation), 1.5 / 1.8 (hardware).

@@ -54,7 +54,7 @@ struct PlannerOptions {
   // Real-time use: wall-time budget of one solve [ms]; 0 = none. Simulations leave it 0 and rely on
   // max_iterations, so a seeded race gives the same result whatever the machine's load.
   double deadline_ms = 0;
-  SolverKind solver = SolverKind::ipopt;
+  SolverKind solver = SolverKind::ipm;
   int max_iterations = 60;  // iteration cap per solve (either solver)
   // Ipopt's tol. The ipm solver stops at its own test (IpmOptions: the judge's E <= 1e-6), not at
   // this one.

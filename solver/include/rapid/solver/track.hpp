@@ -43,11 +43,6 @@ struct TrackSpec {
 // Default distance of the start line after the first point of an open track [m].
 inline constexpr double kDefaultOpenStartOffset = 3.0;
 
-// An agent within this of its track limit (|e| = w - radius) is on the track [m]. A converged plan
-// touches an active track row to within the solvers' constraint tolerance, and the plant's
-// integration rounds: with ipm's tight stop (docs/solver_ipm.md) plans sat within 1e-9 m outside
-// the limit, counted off the track and sent the next plan to the soft problem.
-inline constexpr double kTrackEdgeTolerance = 1e-6;
 
 // Projection of a point onto the centerline, with exact derivatives with respect to (x, y).
 struct TrackFrame {
