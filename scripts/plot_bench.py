@@ -89,6 +89,7 @@ def main():
     ap.add_argument("--agents", required=True, help="bench JSON over agent counts (one horizon)")
     ap.add_argument("--horizons", nargs="+", required=True, help="bench JSONs, one per horizon")
     ap.add_argument("--svg", required=True)
+    ap.add_argument("--table", action="store_true", help="also print a Markdown table")
     args = ap.parse_args()
 
     with open(args.agents) as f:
@@ -134,17 +135,56 @@ def main():
         legend.append(f'<text x="{x + 36}" y="{y + 4}" font-size="12">{s}</text>')
     x = 80 + 160 * len(solvers)
     for k, (n, dash) in enumerate(sorted(DASHES.items())):
-        legend.append(f'<line x1="{x + 110 * k}" y1="{y}" x2="{x + 110 * k + 30}" y2="{y}" '
+        legend.append(f'<line x1="{x + 130 * k}" y1="{y}" x2="{x + 130 * k + 30}" y2="{y}" '
                       f'stroke="#444" stroke-width="2" stroke-dasharray="{dash}"/>')
-        legend.append(f'<text x="{x + 110 * k + 36}" y="{y + 4}" font-size="12">N = {n} (right)'
+        legend.append(f'<text x="{x + 130 * k + 36}" y="{y + 4}" font-size="12">N = {n} (right)'
                       '</text>')
-    legend.append(f'<circle cx="{x + 350}" cy="{y}" r="6" fill="none" stroke="#1f77b4"/>')
-    legend.append(f'<text x="{x + 362}" y="{y + 4}" font-size="12">target (ipm)</text>')
+    legend.append(f'<circle cx="{x + 400}" cy="{y}" r="6" fill="none" stroke="#1f77b4"/>')
+    legend.append(f'<text x="{x + 412}" y="{y + 4}" font-size="12">target (ipm)</text>')
     svg = ['<svg xmlns="http://www.w3.org/2000/svg" width="1000" height="430" '
            'font-family="sans-serif">', '<rect width="100%" height="100%" fill="white"/>']
     svg += left.parts + right.parts + legend + ["</svg>"]
     with open(args.svg, "w") as f:
         f.write("\n".join(svg) + "\n")
+    if args.table:
+        table([args.agents] + [p for p in args.horizons if p != args.agents])
+
+
+def table(paths):
+    """Markdown rows: per (N, T) both solvers' per-solve figures on the same problems."""
+    print("| N | T | ipm median / p90 / p99 [ms] | ipm iterations median / p90 | ipm per "
+          "iteration [us] | Ipopt median / p90 / p99 [ms] | Ipopt iterations median / p90 | "
+          "Ipopt per iteration [us] | Ipopt / ipm (medians) | ipm converged | target (ipm "
+          "median) |")
+    print("|" + " --- |" * 11)
+    seen = set()
+    for path in paths:
+        with open(path) as f:
+            doc = json.load(f)
+        t = doc["options"]["horizon"]
+        for r in doc["results"]:
+            key = (r["agents"], t)
+            if key in seen:
+                continue
+            seen.add(key)
+            by = {s["solver"]: s for s in r.get("solvers", [])}
+            if "ipm" not in by or "ipopt" not in by:
+                continue
+            a, b = by["ipm"], by["ipopt"]
+
+            def f3(s):
+                m = s["solve_ms"]
+                return f"{m['median']:.2f} / {m['p90']:.2f} / {m['p99']:.2f}"
+
+            def it(s):
+                return f"{s['iterations']['median']:.0f} / {s['iterations']['p90']:.0f}"
+            target = TARGETS_N.get(key[0]) if t == 5 else TARGETS_T.get(key)
+            met = "-" if target is None else (
+                f"{target:g} ({'met' if a['solve_ms']['median'] <= target else 'missed'})")
+            ratio = b["solve_ms"]["median"] / a["solve_ms"]["median"]
+            print(f"| {key[0]} | {t} | {f3(a)} | {it(a)} | {1000 * a['per_iteration_ms']:.0f} | "
+                  f"{f3(b)} | {it(b)} | {1000 * b['per_iteration_ms']:.0f} | {ratio:.1f} | "
+                  f"{a['converged']}/{a['solves']} | {met} |")
 
 
 if __name__ == "__main__":
