@@ -9,6 +9,14 @@
 namespace rapid::adapter {
 
 namespace {
+// Two drones' radius (0.15 m each) and a margin for the lag between waypoint and drone: what a
+// finished drone keeps from the others on its way to its landing slot and where it lands.
+constexpr double kDroneClearance = 0.45;
+// A finished drone lands at its slot, or this long after it finished wherever it is (if no other
+// drone is within kDroneClearance there), or at kParkLimitS wherever it is [s].
+constexpr double kParkTimeoutS = 5.0;
+constexpr double kParkLimitS = 20.0;
+
 std::string fmt_s(double s) {
   return fmt::format("{:.2f} s", s);
 }
@@ -96,10 +104,18 @@ const AgentConfig* ControlLoop::agent(const std::string& id) const {
   return nullptr;
 }
 
+std::optional<std::string> ControlLoop::crowding(const std::string& id, const Pose& p,
+                                                 double clearance) const {
+  for (const auto& [other, e] : estimators_) {
+    if (other == id || !e.has_pose()) continue;
+    const Pose& q = e.pose();
+    if (std::hypot(q.x - p.x, q.y - p.y) < clearance) return other;
+  }
+  return std::nullopt;
+}
+
 std::optional<std::string> ControlLoop::in_the_way(const std::string& id, const Pose& from,
                                                    const Vec3& to) const {
-  // Two drones' radius (0.15 m each) and a margin for the lag between waypoint and drone.
-  constexpr double kClearance = 0.45;
   const double dx = to.x - from.x, dy = to.y - from.y;
   const double len2 = dx * dx + dy * dy;
   for (const auto& [other, e] : estimators_) {
@@ -111,7 +127,7 @@ std::optional<std::string> ControlLoop::in_the_way(const std::string& id, const 
     // t == 0: the other drone is behind (or beside) where this one starts; moving on takes it
     // no closer.
     const double gap = std::hypot(from.x + t * dx - q.x, from.y + t * dy - q.y);
-    if (t > 0.0 && gap < kClearance) return other;
+    if (t > 0.0 && gap < kDroneClearance) return other;
   }
   return std::nullopt;
 }
@@ -334,7 +350,12 @@ void ControlLoop::race_period(double now) {
     if (c.park) {
       const Pose& p = estimators_[c.id].pose();
       const double d = std::hypot(p.x - c.park->x, p.y - c.park->y);
-      if (d < 0.1 || now - c.park_since > 5.0) {
+      // At its slot, or 5 s after it finished wherever it is, unless another drone is close
+      // there (one that waited behind a drone on its way landed 0.37 m from it in a ROS race;
+      // the slots are further apart); 20 s after, wherever it is.
+      const bool timed_out =
+          now - c.park_since > kParkTimeoutS && !crowding(c.id, p, kDroneClearance);
+      if (d < 0.1 || timed_out || now - c.park_since > kParkLimitS) {
         land(c, "finished the race");
       } else if (auto in_way = in_the_way(c.id, p, *c.park)) {
         // The way to the slot is a straight line that no planner checks: wait (hover where it

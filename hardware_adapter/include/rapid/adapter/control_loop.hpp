@@ -95,6 +95,8 @@ class ControlLoop {
   double mocap_age(const std::string& id, double now) const;
   // Another airborne agent within the clearance of the straight way from `from` to `to` (a
   // finished drone's way to its landing slot), if any.
+  // Another drone (flying or down) within `clearance` of p in the plane: its id.
+  std::optional<std::string> crowding(const std::string& id, const Pose& p, double clearance) const;
   std::optional<std::string> in_the_way(const std::string& id, const Pose& from,
                                         const Vec3& to) const;
   std::optional<std::string> observed_stale(double now, double limit) const;
