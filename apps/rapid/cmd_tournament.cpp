@@ -21,6 +21,7 @@
 #include "rapid/io/race_log.hpp"
 #include "rapid/io/tournament_json.hpp"
 #include "rapid/sim/tournament.hpp"
+#include <nlohmann/json.hpp>
 
 namespace rapid::cli {
 
@@ -29,6 +30,7 @@ namespace {
 struct TournamentArgs {
   std::string track;  // empty: hairpin (2 agents) or narrow (3 agents)
   std::string ego = "rapid";
+  std::string baseline_ego;  // empty: none; else every start again with this ego planner
   std::string opponent = "reactive";
   std::string model = "dubins";
   sim::TournamentOptions options;
@@ -319,6 +321,51 @@ int run_single_race(const TournamentArgs& args, std::shared_ptr<const solver::Tr
   return code;
 }
 
+// Every race of the tournament `o`, in this process (jobs 1) or in worker processes.
+int run_all(const std::shared_ptr<const solver::Track>& shared, const sim::TournamentOptions& o,
+            int jobs, sim::TournamentResult* out) {
+  const char* cmd = "tournament";
+  if (jobs <= 1) {
+    auto run = sim::run_tournament(shared, o, progress_printer());
+    if (!run) return report(cmd, {run.error()});
+    *out = std::move(run).value();
+    return kExitOk;
+  }
+  auto races = run_in_workers(shared, sim::resolved(o), jobs, progress_printer());
+  if (!races) {
+    if (races.error().code == solver::ErrorCode::io_error) {
+      std::cerr << "rapid tournament: error: " << races.error().message << "\n";
+      return kExitRuntime;
+    }
+    return report(cmd, {races.error()});
+  }
+  *out = sim::summarize_tournament(sim::resolved(o), std::move(races).value());
+  return kExitOk;
+}
+
+// The same starts with the ego's planner swapped: per start who finished first in each run.
+struct Pairs {
+  int both = 0, ego_only = 0, baseline_only = 0, neither = 0;
+  nlohmann::json per_start = nlohmann::json::array();
+};
+
+Pairs pair_up(const sim::TournamentResult& t, const sim::TournamentResult& b) {
+  Pairs p;
+  for (std::size_t k = 0; k < t.races.size() && k < b.races.size(); ++k) {
+    const sim::RaceRecord& x = t.races[k];
+    const sim::RaceRecord& y = b.races[k];
+    const bool ex = x.winner && *x.winner == x.ego, ey = y.winner && *y.winner == y.ego;
+    (ex && ey ? p.both : ex ? p.ego_only : ey ? p.baseline_only : p.neither) += 1;
+    p.per_start.push_back({{"race", x.race},
+                           {"ego_start", x.ego},
+                           {"ego_won", ex},
+                           {"baseline_won", ey},
+                           {"ego_collisions", static_cast<int>(x.collisions.size())},
+                           {"baseline_collisions", static_cast<int>(y.collisions.size())}});
+  }
+  return p;
+}
+
 int run_tournament_command(TournamentArgs args) {
   const char* cmd = "tournament";
   sim::TournamentOptions& o = args.options;
@@ -329,6 +376,17 @@ int run_tournament_command(TournamentArgs args) {
   if (!solver::parse_planner_kind(args.opponent, &o.opponent)) {
     return usage_error(
         cmd, "--opponent: unknown planner '" + args.opponent + "' (known: rapid, reactive, seibr)");
+  }
+  solver::PlannerKind baseline_kind = o.ego;
+  if (!args.baseline_ego.empty()) {
+    if (!solver::parse_planner_kind(args.baseline_ego, &baseline_kind)) {
+      return usage_error(cmd, "--baseline-ego: unknown planner '" + args.baseline_ego +
+                                  "' (known: rapid, reactive, seibr)");
+    }
+    if (baseline_kind == o.ego) {
+      return usage_error(cmd, "--baseline-ego: must differ from --ego ('" + args.ego + "')");
+    }
+    if (args.race >= 0) return usage_error(cmd, "--baseline-ego and --race: one or the other");
   }
   if (!solver::parse_model_kind(args.model, &o.model)) {
     return usage_error(cmd,
@@ -370,32 +428,49 @@ int run_tournament_command(TournamentArgs args) {
     auto sim = sim::race_simulator(shared, o, 0, &probe);
     if (!sim) return report(cmd, {sim.error()});
   }
-  sim::TournamentResult result;
   const int jobs = std::min(args.jobs, o.starts);
-  if (jobs <= 1) {
-    auto run = sim::run_tournament(shared, o, progress_printer());
-    if (!run) return report(cmd, {run.error()});
-    result = std::move(run).value();
-  } else {
-    auto races = run_in_workers(shared, sim::resolved(o), jobs, progress_printer());
-    if (!races) {
-      if (races.error().code == solver::ErrorCode::io_error) {
-        std::cerr << "rapid tournament: error: " << races.error().message << "\n";
-        return kExitRuntime;
-      }
-      return report(cmd, {races.error()});
-    }
-    result = sim::summarize_tournament(sim::resolved(o), std::move(races).value());
+  sim::TournamentResult result;
+  if (int bad = run_all(shared, o, jobs, &result); bad != kExitOk) return bad;
+  std::optional<sim::TournamentResult> baseline;
+  if (!args.baseline_ego.empty()) {
+    // The same starts, opponents and seeds; only the ego's planner swapped.
+    sim::TournamentOptions b = o;
+    b.ego = baseline_kind;
+    baseline.emplace();
+    if (int bad = run_all(shared, b, jobs, &*baseline); bad != kExitOk) return bad;
   }
   print_table(label, result);
+  std::optional<Pairs> pairs;
+  if (baseline) {
+    std::printf("\nbaseline: the same starts with the ego's planner swapped\n");
+    print_table(label, *baseline);
+    pairs = pair_up(result, *baseline);
+    std::printf(
+        "\nsame starts, who finished first: %s ego and %s ego both %d, only %s %d, only %s %d, "
+        "neither %d (of %d)\n",
+        solver::to_string(o.ego), solver::to_string(baseline_kind), pairs->both,
+        solver::to_string(o.ego), pairs->ego_only, solver::to_string(baseline_kind),
+        pairs->baseline_only, pairs->neither, result.starts);
+  }
   if (!args.json_path.empty()) {
     io::TournamentJsonOptions j;
     j.track_label = label;
     j.include_races = !args.no_races;
     j.jobs = jobs;
-    if (!write_output(cmd, args.json_path, io::tournament_json(*shared, result, j))) {
-      return kExitRuntime;
+    std::string text = io::tournament_json(*shared, result, j);
+    if (baseline) {
+      // The baseline block has the tournament's own keys; "pairs" compares the two start by
+      // start.
+      nlohmann::json doc = nlohmann::json::parse(text);
+      doc["baseline"] = nlohmann::json::parse(io::tournament_json(*shared, *baseline, j));
+      doc["pairs"] = {{"both", pairs->both},
+                      {"ego_only", pairs->ego_only},
+                      {"baseline_only", pairs->baseline_only},
+                      {"neither", pairs->neither},
+                      {"per_start", pairs->per_start}};
+      text = doc.dump(1) + "\n";
     }
+    if (!write_output(cmd, args.json_path, text)) return kExitRuntime;
   }
   return kExitOk;
 }
@@ -412,6 +487,9 @@ void add_tournament_command(CLI::App& app, int* code) {
                 "Built-in track or track file (default: hairpin, or narrow with --agents 3)");
   add_closed_flags(*t, &args->closed);
   t->add_option("--ego", args->ego, "Ego planner: rapid, reactive, seibr")->capture_default_str();
+  t->add_option("--baseline-ego", args->baseline_ego,
+                "Run every start again with this ego planner (same starts, opponents, seeds): "
+                "both tables, the per-start pairs, and a 'baseline' block in the JSON");
   t->add_option("--opponent", args->opponent, "Every other agent's planner")->capture_default_str();
   t->add_option("--model", args->model, "Agent model: dubins or quadrotor")->capture_default_str();
   sim::TournamentOptions& o = args->options;

@@ -414,3 +414,56 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   std::snprintf(start, sizeof start, "start s %.3f", r1["initial_s"][0].get<double>());
   CHECK(out.find(start) != std::string::npos);
 }
+
+TEST_CASE("rapid tournament --baseline-ego: every start again with only the ego swapped") {
+  const fs::path dir = fs::temp_directory_path();
+  const fs::path j = dir / ("rapid_tour_baseline_" + std::to_string(::getpid()) + ".json");
+  std::string out, err;
+  REQUIRE(run_cli("tournament --track hairpin --ego rapid --baseline-ego reactive --opponent "
+                  "reactive --starts 4 --seed 11 --max-steps 40 --jobs 2 --json " +
+                      j.string(),
+                  &out, &err) == 0);
+  CHECK(out.find("baseline: the same starts") != std::string::npos);
+  CHECK(out.find("same starts, who finished first") != std::string::npos);
+  const json d = json::parse(slurp(j));
+  fs::remove(j);
+  REQUIRE(d.contains("baseline"));
+  const json& b = d["baseline"];
+  for (const auto& [key, value] : d.items()) {
+    if (key == "baseline" || key == "pairs") continue;
+    CAPTURE(key);
+    CHECK(b.contains(key));  // the same keys
+  }
+  CHECK(d["ego"] == "rapid");
+  CHECK(b["ego"] == "reactive");
+  CHECK(b["opponent"] == d["opponent"]);
+  REQUIRE(d["races"].size() == 4);
+  REQUIRE(b["races"].size() == 4);
+  int wins = 0, baseline_wins = 0;
+  for (std::size_t k = 0; k < 4; ++k) {
+    const json &x = d["races"][k], &y = b["races"][k];
+    CAPTURE(k);
+    CHECK(x["initial_states"] == y["initial_states"]);  // the same starts
+    CHECK(x["ego"] == y["ego"]);
+    CHECK(x["planners"][x["ego"].get<int>()] == "rapid");
+    CHECK(y["planners"][y["ego"].get<int>()] == "reactive");
+    const json& p = d["pairs"]["per_start"][k];
+    CHECK(p["race"] == x["race"]);
+    CHECK(p["ego_won"] == x["ego_won"]);
+    CHECK(p["baseline_won"] == y["ego_won"]);
+    wins += x["ego_won"].get<bool>();
+    baseline_wins += y["ego_won"].get<bool>();
+  }
+  const json& pr = d["pairs"];
+  CHECK(pr["both"].get<int>() + pr["ego_only"].get<int>() == wins);
+  CHECK(pr["both"].get<int>() + pr["baseline_only"].get<int>() == baseline_wins);
+  CHECK(pr["both"].get<int>() + pr["ego_only"].get<int>() + pr["baseline_only"].get<int>() +
+            pr["neither"].get<int>() ==
+        4);
+  CHECK(wins == d["ego_wins"].get<int>());
+  CHECK(baseline_wins == b["ego_wins"].get<int>());
+
+  CHECK(run_cli("tournament --ego rapid --baseline-ego rapid --starts 1", &out, &err) == 2);
+  CHECK(err.find("--baseline-ego") != std::string::npos);
+  CHECK(run_cli("tournament --baseline-ego bogus --starts 1", &out, &err) == 2);
+}
