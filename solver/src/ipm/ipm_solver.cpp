@@ -15,6 +15,8 @@ constexpr double kKappaSoc = 0.99;            // corrections go on while theta f
 constexpr double kRestorationProximal = 1.0;  // weight of |dx|^2 in the restoration step
 constexpr int kMaxRestorationSteps = 30;
 constexpr double kTinyStep = 10 * std::numeric_limits<double>::epsilon();
+// Closest a step may bring a slack to its bound, relative to max(1, |bound|).
+constexpr double kResolution = 10 * std::numeric_limits<double>::epsilon();
 bool has_lo(double v) {
   return v > -kInfBound;
 }
@@ -637,6 +639,15 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         ds[i] = jd;
       }
     };
+    // Fraction to the boundary: the largest step that leaves a slack approaching its bound at
+    // rate `rate` at least (1 - tau) of itself, and no closer to the bound than the resolution
+    // of doubles there allows (else the trial point rounds onto the bound and the barrier is
+    // infinite: with tau = 1 - mu at mu ~ 1e-14 every such step was cut in half).
+    auto to_boundary = [&](double slack, double rate, double bound) {
+      const double res = kResolution * std::max(1.0, std::abs(bound));
+      const double floor = std::max((1 - tau) * slack, std::min(res, 0.5 * slack));
+      return (slack - floor) / rate;
+    };
     auto parts = [&](double& amax, double& az) {
       recover(W.dx_flat, W.ds);
       W.dyd.resize(m_);
@@ -657,13 +668,13 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         if (has_lo(W.xl[i])) {
           const double sl_i = W.x[i] - W.xl[i];
           W.dzl[i] = (mu_ - W.zl[i] * sl_i - W.zl[i] * dxi) / sl_i;
-          if (dxi < 0) amax = std::min(amax, -tau * sl_i / dxi);
+          if (dxi < 0) amax = std::min(amax, to_boundary(sl_i, -dxi, W.xl[i]));
           if (W.dzl[i] < 0) az = std::min(az, -tau * W.zl[i] / W.dzl[i]);
         }
         if (has_hi(W.xu[i])) {
           const double su_i = W.xu[i] - W.x[i];
           W.dzu[i] = (mu_ - W.zu[i] * su_i + W.zu[i] * dxi) / su_i;
-          if (dxi > 0) amax = std::min(amax, tau * su_i / dxi);
+          if (dxi > 0) amax = std::min(amax, to_boundary(su_i, dxi, W.xu[i]));
           if (W.dzu[i] < 0) az = std::min(az, -tau * W.zu[i] / W.dzu[i]);
         }
       }
@@ -674,12 +685,12 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         const double dsi = W.ds[i];
         if (has_lo(W.gl[j])) {
           W.dvl[i] = (mu_ - W.vl[i] * sl[i] - W.vl[i] * dsi) / sl[i];
-          if (dsi < 0) amax = std::min(amax, -tau * sl[i] / dsi);
+          if (dsi < 0) amax = std::min(amax, to_boundary(sl[i], -dsi, W.gl[j]));
           if (W.dvl[i] < 0) az = std::min(az, -tau * W.vl[i] / W.dvl[i]);
         }
         if (has_hi(W.gu[j])) {
           W.dvu[i] = (mu_ - W.vu[i] * su[i] + W.vu[i] * dsi) / su[i];
-          if (dsi > 0) amax = std::min(amax, tau * su[i] / dsi);
+          if (dsi > 0) amax = std::min(amax, to_boundary(su[i], dsi, W.gu[j]));
           if (W.dvu[i] < 0) az = std::min(az, -tau * W.vu[i] / W.dvu[i]);
         }
       }

@@ -40,8 +40,10 @@ struct IpmOptions {
   double mu_init = 0.1;               // cold start (Ipopt's default)
   double warm_mu_init = 1e-6;         // warm start (start with duals), as production sets Ipopt
   // Floor of the barrier parameter: below Ipopt's 1e-11 so that min(slack, multiplier) of a
-  // weakly active bound (about sqrt(mu)) can reach complementarity_tol.
-  double mu_min = 1e-14;
+  // weakly active bound (about sqrt(mu)) can reach complementarity_tol (sqrt(2e-13) = 4.5e-7),
+  // no lower: the slacks' targets mu / multiplier must stay resolvable next to their bounds
+  // (at 1e-14, 10 solves stalled at E ~ 1e-7 with half steps).
+  double mu_min = 2e-13;
   double kappa_mu = 0.2;  // mu <- max(mu_min, min(kappa_mu mu, mu^theta_mu))
   double theta_mu = 1.5;
   double kappa_eps = 10.0;        // barrier subproblem solved when E_mu <= kappa_eps mu
