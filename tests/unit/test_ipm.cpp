@@ -213,3 +213,50 @@ TEST_CASE("ipm: options are validated, a passed deadline stops with time_limit, 
   CHECK(a.iterations == b.iterations);
   CHECK(a.point.x == b.point.x);
 }
+
+TEST_CASE(
+    "ipm: the overlapping pack ends converged or infeasible; far-from-feasible warm starts "
+    "begin at a larger mu and need fewer iterations") {
+  // hairpin_quadrotor_4_overlap: four quadrotors 0.2 m apart (docs/solver_judge.md). Before
+  // mu_min 2e-13 and the resolution-aware fraction to the boundary, 10 of its solves stalled at
+  // E ~ 1e-7 (restoration_failed, iteration_limit); before the infeasible warm start, 4 of its
+  // joint plans (N = 4) hit the cap of 60.
+  auto corpus = io::load_corpus(kCorpus);
+  REQUIRE(corpus);
+  IpmWorkspace ws;
+  IpmResult r;
+  int problems = 0, converged = 0, raised = 0, joint = 0, joint_converged = 0;
+  long with_rule = 0, without_rule = 0;
+  for (const auto& e : corpus->entries) {
+    if (e.id.rfind("hairpin_quadrotor_4_overlap/", 0) != 0) continue;
+    ++problems;
+    const IpmStart start{e.start.x, e.start.z_l, e.start.z_u, e.start.lambda, e.has_duals, e.warm};
+    IpmOptions opt;
+    opt.max_iterations = e.max_iterations;
+    ipm_solve(e.problem, start, opt, ws, r);
+    CHECK_MESSAGE((r.status == IpmStatus::converged || r.status == IpmStatus::infeasible),
+                  e.id << ": " << to_string(r.status));
+    if (r.status == IpmStatus::converged) {
+      ++converged;
+      CHECK_MESSAGE(kkt_error(e.problem, r.point).value <= kJudgeTolerance, e.id);
+    }
+    if (e.warm && r.trace.front().mu > opt.warm_mu_init) ++raised;
+    if (!e.has("rapid_joint_n4")) continue;
+    ++joint;
+    joint_converged += r.status == IpmStatus::converged;
+    with_rule += r.iterations;
+    IpmOptions off = opt;
+    off.warm_infeasible_scale = 0;
+    ipm_solve(e.problem, start, off, ws, r);
+    without_rule += r.iterations;
+  }
+  CHECK(problems == 269);
+  CHECK(converged >= 258);
+  CHECK(raised > 0);
+  CHECK(joint == 40);
+  CHECK(joint_converged == 40);
+  CHECK(with_rule < without_rule);
+  MESSAGE("overlap: " << converged << " of " << problems << " converged, " << raised
+                      << " warm starts raised; N = 4 iterations " << with_rule << " (without "
+                      << without_rule << ")");
+}

@@ -73,6 +73,10 @@ std::vector<std::string> IpmOptions::validate() const {
   if (!(bound_push > 0 && bound_push < 0.5)) e.push_back("bound_push: must be in (0, 0.5)");
   if (!(warm_bound_push > 0 && warm_bound_push < 0.5))
     e.push_back("warm_bound_push: must be in (0, 0.5)");
+  if (!(warm_infeasible_scale >= 0)) e.push_back("warm_infeasible_scale: must be >= 0");
+  if (!(warm_infeasible_max > 0 && warm_infeasible_max < 0.5))
+    e.push_back("warm_infeasible_max: must be in (0, 0.5)");
+  if (!(warm_infeasible_min >= 0)) e.push_back("warm_infeasible_min: must be >= 0");
   if (!(kappa_sigma >= 1)) e.push_back("kappa_sigma: must be >= 1");
   if (!(bound_relax >= 0 && bound_relax < 1e-4)) e.push_back("bound_relax: must be in [0, 1e-4)");
   if (!(gamma_theta > 0 && gamma_theta < 1)) e.push_back("gamma_theta: must be in (0, 1)");
@@ -309,9 +313,26 @@ bool Solver::setup(const IpmStart& start) {
 
   // The start.
   const bool warm = start.has_duals;  // dual values to start from
-  const double push = start.warm ? o_.warm_bound_push : o_.bound_push;
+  double push = start.warm ? o_.warm_bound_push : o_.bound_push;
   mu_ = start.warm ? o_.warm_mu_init : o_.mu_init;
   W.x = start.x;
+  W.g.resize(m_);
+  if (start.warm && o_.warm_infeasible_scale > 0) {
+    // A warm start far from feasible (the shifted plan no longer fits the new snapshot) starts
+    // at a larger barrier parameter and push, in proportion to its row violation: at mu 1e-6
+    // and pushes 1e-6 its steps were cut short by the fraction to the boundary (or the line
+    // search) for tens of iterations, and Table IV's ego hit the iteration cap.
+    if (!nlp_.eval_g(n_, W.x.data(), true, m_, W.g.data())) return false;
+    double v = 0;
+    for (int j = 0; j < m_; ++j)
+      v = std::max({v, W.gl[j] - W.g[j], W.g[j] - W.gu[j],
+                    W.eq_pos[j] >= 0 ? std::abs(W.g[j] - W.gl[j]) : 0.0});
+    if (v >= o_.warm_infeasible_min) {
+      const double scaled = std::min(o_.warm_infeasible_max, o_.warm_infeasible_scale * v);
+      mu_ = std::max(mu_, scaled);
+      push = std::max(push, scaled);
+    }
+  }
   W.zl.assign(n_, 0.0);
   W.zu.assign(n_, 0.0);
   for (int i = 0; i < n_; ++i) {

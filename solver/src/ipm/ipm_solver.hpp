@@ -50,7 +50,11 @@ struct IpmOptions {
   double tau_min = 0.99;          // fraction to the boundary: tau = max(tau_min, 1 - mu)
   double bound_push = 1e-2;       // cold: x pushed this far (relative) inside its bounds
   double warm_bound_push = 1e-6;  // warm start's push (x and multipliers)
-  double kappa_sigma = 1e10;      // bound multipliers kept within [mu / (k s), k mu / s]
+  // A warm start whose rows are violated by v >= warm_infeasible_min (the shifted plan no longer
+  // fits the snapshot) starts at mu and push max(warm_mu_init / warm_bound_push,
+  // min(warm_infeasible_max, warm_infeasible_scale v)); scale 0: off (docs/solver_ipm.md).
+  double warm_infeasible_scale = 0.01, warm_infeasible_max = 1e-2, warm_infeasible_min = 1e-2;
+  double kappa_sigma = 1e10;  // bound multipliers kept within [mu / (k s), k mu / s]
   // Finite bounds of variables and inequality rows relaxed by this (relative), as Ipopt's
   // bound_relax_factor: the point may then be outside a bound by about that much.
   double bound_relax = 1e-8;
