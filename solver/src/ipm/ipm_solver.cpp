@@ -315,14 +315,29 @@ bool Solver::setup(const IpmStart& start) {
   const bool warm = start.has_duals;  // dual values to start from
   double push = start.warm ? o_.warm_bound_push : o_.bound_push;
   mu_ = start.warm ? o_.warm_mu_init : o_.mu_init;
-  W.x = start.x;
-  W.g.resize(m_);
+  // x pushed inside its bounds, its bound multipliers, g there.
+  auto place = [&](double p) {
+    W.x = start.x;
+    W.zl.assign(n_, 0.0);
+    W.zu.assign(n_, 0.0);
+    for (int i = 0; i < n_; ++i) {
+      if (W.free_pos[i] < 0) {
+        W.x[i] = W.xl[i];
+        continue;
+      }
+      W.x[i] = push_inside(W.x[i], W.xl[i], W.xu[i], p);
+      if (has_lo(W.xl[i])) W.zl[i] = warm ? std::max(start.z_l[i], p) : 1.0;
+      if (has_hi(W.xu[i])) W.zu[i] = warm ? std::max(start.z_u[i], p) : 1.0;
+    }
+    W.g.resize(m_);
+    return nlp_.eval_g(n_, W.x.data(), true, m_, W.g.data());
+  };
+  if (!place(push)) return false;
   if (start.warm && o_.warm_infeasible_scale > 0) {
     // A warm start far from feasible (the shifted plan no longer fits the new snapshot) starts
     // at a larger barrier parameter and push, in proportion to its row violation: at mu 1e-6
     // and pushes 1e-6 its steps were cut short by the fraction to the boundary (or the line
     // search) for tens of iterations, and Table IV's ego hit the iteration cap.
-    if (!nlp_.eval_g(n_, W.x.data(), true, m_, W.g.data())) return false;
     double v = 0;
     for (int j = 0; j < m_; ++j)
       v = std::max({v, W.gl[j] - W.g[j], W.g[j] - W.gu[j],
@@ -331,28 +346,16 @@ bool Solver::setup(const IpmStart& start) {
       const double scaled = std::min(o_.warm_infeasible_max, o_.warm_infeasible_scale * v);
       mu_ = std::max(mu_, scaled);
       push = std::max(push, scaled);
+      if (!place(push)) return false;
     }
-  }
-  W.zl.assign(n_, 0.0);
-  W.zu.assign(n_, 0.0);
-  for (int i = 0; i < n_; ++i) {
-    if (W.free_pos[i] < 0) {
-      W.x[i] = W.xl[i];
-      continue;
-    }
-    W.x[i] = push_inside(W.x[i], W.xl[i], W.xu[i], push);
-    if (has_lo(W.xl[i])) W.zl[i] = warm ? std::max(start.z_l[i], push) : 1.0;
-    if (has_hi(W.xu[i])) W.zu[i] = warm ? std::max(start.z_u[i], push) : 1.0;
   }
   if (warm)
     W.y = start.lambda;
   else
     W.y.assign(m_, 0.0);
-  W.g.resize(m_);
   W.grad.resize(n_);
   W.gt.resize(m_);
   W.xt.resize(n_);
-  if (!nlp_.eval_g(n_, W.x.data(), true, m_, W.g.data())) return false;
   W.s.resize(mi_);
   W.vl.assign(mi_, 0.0);
   W.vu.assign(mi_, 0.0);
