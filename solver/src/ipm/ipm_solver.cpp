@@ -15,6 +15,8 @@ constexpr double kKappaSoc = 0.99;            // corrections go on while theta f
 constexpr double kRestorationProximal = 1.0;  // weight of |dx|^2 in the restoration step
 constexpr int kMaxRestorationSteps = 30;
 constexpr double kTinyStep = 10 * std::numeric_limits<double>::epsilon();
+// Closest a step may bring a slack to its bound, relative to max(1, |bound|).
+constexpr double kResolution = 10 * std::numeric_limits<double>::epsilon();
 bool has_lo(double v) {
   return v > -kInfBound;
 }
@@ -71,6 +73,10 @@ std::vector<std::string> IpmOptions::validate() const {
   if (!(bound_push > 0 && bound_push < 0.5)) e.push_back("bound_push: must be in (0, 0.5)");
   if (!(warm_bound_push > 0 && warm_bound_push < 0.5))
     e.push_back("warm_bound_push: must be in (0, 0.5)");
+  if (!(warm_infeasible_scale >= 0)) e.push_back("warm_infeasible_scale: must be >= 0");
+  if (!(warm_infeasible_max > 0 && warm_infeasible_max < 0.5))
+    e.push_back("warm_infeasible_max: must be in (0, 0.5)");
+  if (!(warm_infeasible_min >= 0)) e.push_back("warm_infeasible_min: must be >= 0");
   if (!(kappa_sigma >= 1)) e.push_back("kappa_sigma: must be >= 1");
   if (!(bound_relax >= 0 && bound_relax < 1e-4)) e.push_back("bound_relax: must be in [0, 1e-4)");
   if (!(gamma_theta > 0 && gamma_theta < 1)) e.push_back("gamma_theta: must be in (0, 1)");
@@ -307,29 +313,49 @@ bool Solver::setup(const IpmStart& start) {
 
   // The start.
   const bool warm = start.has_duals;  // dual values to start from
-  const double push = start.warm ? o_.warm_bound_push : o_.bound_push;
+  double push = start.warm ? o_.warm_bound_push : o_.bound_push;
   mu_ = start.warm ? o_.warm_mu_init : o_.mu_init;
-  W.x = start.x;
-  W.zl.assign(n_, 0.0);
-  W.zu.assign(n_, 0.0);
-  for (int i = 0; i < n_; ++i) {
-    if (W.free_pos[i] < 0) {
-      W.x[i] = W.xl[i];
-      continue;
+  // x pushed inside its bounds, its bound multipliers, g there.
+  auto place = [&](double p) {
+    W.x = start.x;
+    W.zl.assign(n_, 0.0);
+    W.zu.assign(n_, 0.0);
+    for (int i = 0; i < n_; ++i) {
+      if (W.free_pos[i] < 0) {
+        W.x[i] = W.xl[i];
+        continue;
+      }
+      W.x[i] = push_inside(W.x[i], W.xl[i], W.xu[i], p);
+      if (has_lo(W.xl[i])) W.zl[i] = warm ? std::max(start.z_l[i], p) : 1.0;
+      if (has_hi(W.xu[i])) W.zu[i] = warm ? std::max(start.z_u[i], p) : 1.0;
     }
-    W.x[i] = push_inside(W.x[i], W.xl[i], W.xu[i], push);
-    if (has_lo(W.xl[i])) W.zl[i] = warm ? std::max(start.z_l[i], push) : 1.0;
-    if (has_hi(W.xu[i])) W.zu[i] = warm ? std::max(start.z_u[i], push) : 1.0;
+    W.g.resize(m_);
+    return nlp_.eval_g(n_, W.x.data(), true, m_, W.g.data());
+  };
+  if (!place(push)) return false;
+  if (start.warm && o_.warm_infeasible_scale > 0) {
+    // A warm start far from feasible (the shifted plan no longer fits the new snapshot) starts
+    // at a larger barrier parameter and push, in proportion to its row violation: at mu 1e-6
+    // and pushes 1e-6 its steps were cut short by the fraction to the boundary (or the line
+    // search) for tens of iterations, and Table IV's ego hit the iteration cap.
+    double v = 0;
+    for (int j = 0; j < m_; ++j)
+      v = std::max({v, W.gl[j] - W.g[j], W.g[j] - W.gu[j],
+                    W.eq_pos[j] >= 0 ? std::abs(W.g[j] - W.gl[j]) : 0.0});
+    if (v >= o_.warm_infeasible_min) {
+      const double scaled = std::min(o_.warm_infeasible_max, o_.warm_infeasible_scale * v);
+      mu_ = std::max(mu_, scaled);
+      push = std::max(push, scaled);
+      if (!place(push)) return false;
+    }
   }
   if (warm)
     W.y = start.lambda;
   else
     W.y.assign(m_, 0.0);
-  W.g.resize(m_);
   W.grad.resize(n_);
   W.gt.resize(m_);
   W.xt.resize(n_);
-  if (!nlp_.eval_g(n_, W.x.data(), true, m_, W.g.data())) return false;
   W.s.resize(mi_);
   W.vl.assign(mi_, 0.0);
   W.vu.assign(mi_, 0.0);
@@ -637,6 +663,15 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         ds[i] = jd;
       }
     };
+    // Fraction to the boundary: the largest step that leaves a slack approaching its bound at
+    // rate `rate` at least (1 - tau) of itself, and no closer to the bound than the resolution
+    // of doubles there allows (else the trial point rounds onto the bound and the barrier is
+    // infinite: with tau = 1 - mu at mu ~ 1e-14 every such step was cut in half).
+    auto to_boundary = [&](double slack, double rate, double bound) {
+      const double res = kResolution * std::max(1.0, std::abs(bound));
+      const double floor = std::max((1 - tau) * slack, std::min(res, 0.5 * slack));
+      return (slack - floor) / rate;
+    };
     auto parts = [&](double& amax, double& az) {
       recover(W.dx_flat, W.ds);
       W.dyd.resize(m_);
@@ -657,13 +692,13 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         if (has_lo(W.xl[i])) {
           const double sl_i = W.x[i] - W.xl[i];
           W.dzl[i] = (mu_ - W.zl[i] * sl_i - W.zl[i] * dxi) / sl_i;
-          if (dxi < 0) amax = std::min(amax, -tau * sl_i / dxi);
+          if (dxi < 0) amax = std::min(amax, to_boundary(sl_i, -dxi, W.xl[i]));
           if (W.dzl[i] < 0) az = std::min(az, -tau * W.zl[i] / W.dzl[i]);
         }
         if (has_hi(W.xu[i])) {
           const double su_i = W.xu[i] - W.x[i];
           W.dzu[i] = (mu_ - W.zu[i] * su_i + W.zu[i] * dxi) / su_i;
-          if (dxi > 0) amax = std::min(amax, tau * su_i / dxi);
+          if (dxi > 0) amax = std::min(amax, to_boundary(su_i, dxi, W.xu[i]));
           if (W.dzu[i] < 0) az = std::min(az, -tau * W.zu[i] / W.dzu[i]);
         }
       }
@@ -674,12 +709,12 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
         const double dsi = W.ds[i];
         if (has_lo(W.gl[j])) {
           W.dvl[i] = (mu_ - W.vl[i] * sl[i] - W.vl[i] * dsi) / sl[i];
-          if (dsi < 0) amax = std::min(amax, -tau * sl[i] / dsi);
+          if (dsi < 0) amax = std::min(amax, to_boundary(sl[i], -dsi, W.gl[j]));
           if (W.dvl[i] < 0) az = std::min(az, -tau * W.vl[i] / W.dvl[i]);
         }
         if (has_hi(W.gu[j])) {
           W.dvu[i] = (mu_ - W.vu[i] * su[i] + W.vu[i] * dsi) / su[i];
-          if (dsi > 0) amax = std::min(amax, tau * su[i] / dsi);
+          if (dsi > 0) amax = std::min(amax, to_boundary(su[i], dsi, W.gu[j]));
           if (W.dvu[i] < 0) az = std::min(az, -tau * W.vu[i] / W.dvu[i]);
         }
       }

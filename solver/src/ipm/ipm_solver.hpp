@@ -40,15 +40,21 @@ struct IpmOptions {
   double mu_init = 0.1;               // cold start (Ipopt's default)
   double warm_mu_init = 1e-6;         // warm start (start with duals), as production sets Ipopt
   // Floor of the barrier parameter: below Ipopt's 1e-11 so that min(slack, multiplier) of a
-  // weakly active bound (about sqrt(mu)) can reach complementarity_tol.
-  double mu_min = 1e-14;
+  // weakly active bound (about sqrt(mu)) can reach complementarity_tol (sqrt(2e-13) = 4.5e-7),
+  // no lower: the slacks' targets mu / multiplier must stay resolvable next to their bounds
+  // (at 1e-14, 10 solves stalled at E ~ 1e-7 with half steps).
+  double mu_min = 2e-13;
   double kappa_mu = 0.2;  // mu <- max(mu_min, min(kappa_mu mu, mu^theta_mu))
   double theta_mu = 1.5;
   double kappa_eps = 10.0;        // barrier subproblem solved when E_mu <= kappa_eps mu
   double tau_min = 0.99;          // fraction to the boundary: tau = max(tau_min, 1 - mu)
   double bound_push = 1e-2;       // cold: x pushed this far (relative) inside its bounds
   double warm_bound_push = 1e-6;  // warm start's push (x and multipliers)
-  double kappa_sigma = 1e10;      // bound multipliers kept within [mu / (k s), k mu / s]
+  // A warm start whose rows are violated by v >= warm_infeasible_min (the shifted plan no longer
+  // fits the snapshot) starts at mu and push max(warm_mu_init / warm_bound_push,
+  // min(warm_infeasible_max, warm_infeasible_scale v)); scale 0: off (docs/solver_ipm.md).
+  double warm_infeasible_scale = 0.01, warm_infeasible_max = 1e-2, warm_infeasible_min = 1e-2;
+  double kappa_sigma = 1e10;  // bound multipliers kept within [mu / (k s), k mu / s]
   // Finite bounds of variables and inequality rows relaxed by this (relative), as Ipopt's
   // bound_relax_factor: the point may then be outside a bound by about that much.
   double bound_relax = 1e-8;
