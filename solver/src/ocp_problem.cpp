@@ -106,7 +106,7 @@ OcpSolution shift_solution(const OcpSolution& previous, const OcpProblem& next) 
     }
     const Dynamics& model = *agent.model;
     OcpSolution::AgentPart p = *prev;
-    auto at = [T](int t, int last) { return std::min(t, last); };
+    auto at = [](int t, int last) { return std::min(t, last); };
     for (int t = 0; t < T; ++t) {
       p.u[t] = prev->u[at(t + 1, T - 1)];
       p.zl_u[t] = prev->zl_u[at(t + 1, T - 1)];
