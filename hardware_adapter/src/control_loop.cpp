@@ -350,20 +350,36 @@ void ControlLoop::race_period(double now) {
     if (c.park) {
       const Pose& p = estimators_[c.id].pose();
       const double d = std::hypot(p.x - c.park->x, p.y - c.park->y);
-      // At its slot, or 5 s after it finished wherever it is, unless another drone is close
-      // there (one that waited behind a drone on its way landed 0.37 m from it in a ROS race;
-      // the slots are further apart); 20 s after, wherever it is.
+      // At its slot, or 5 s after it finished wherever it is unless another drone is close there
+      // (the slots are further apart than kDroneClearance), or 20 s after, wherever it is.
       const bool timed_out =
           now - c.park_since > kParkTimeoutS && !crowding(c.id, p, kDroneClearance);
       if (d < 0.1 || timed_out || now - c.park_since > kParkLimitS) {
         land(c, "finished the race");
       } else if (auto in_way = in_the_way(c.id, p, *c.park)) {
-        // The way to the slot is a straight line that no planner checks: wait (hover where it
-        // is, an obstacle the racing drones' plans avoid) until the drone on it has landed or
-        // moved on. A drone that crossed the line beside another one's slot otherwise flew
-        // over that drone as it landed (4 cm apart in a ROS end-to-end race).
-        record(hold(c, "finished: waiting, its way to the landing slot is taken",
-                    *in_way + " is on it"));
+        // Two finished drones on each other's way (they crossed the line side by side and the
+        // nearest free slots lie across each other's path; each held for the other until the
+        // timeout, then they landed 0.37 m apart): exchange their slots when that frees this
+        // one's way.
+        for (auto& o : controlled_) {
+          if (o.id != *in_way || !o.park || o.landing || !estimators_[o.id].has_pose()) continue;
+          const auto theirs = in_the_way(o.id, estimators_[o.id].pose(), *o.park);
+          if (theirs && *theirs == c.id && !in_the_way(c.id, p, *o.park)) {
+            std::swap(c.park, o.park);
+            spdlog::info("{} and {}: landing slots exchanged (each was on the other's way)", c.id,
+                         o.id);
+          }
+        }
+        if (auto still = in_the_way(c.id, p, *c.park)) {
+          // The way to the slot is a straight line that no planner checks: wait (hover where it
+          // is, an obstacle the racing drones' plans avoid) until the drone on it has landed or
+          // moved on. A drone that crossed the line beside another one's slot otherwise flew
+          // over that drone as it landed (4 cm apart in a ROS end-to-end race).
+          record(hold(c, "finished: waiting, its way to the landing slot is taken",
+                      *still + " is on it"));
+        } else {
+          record(follow(c, *c.park, "finished: to its landing slot", fmt::format("{:.2f} m", d)));
+        }
       } else {
         record(follow(c, *c.park, "finished: to its landing slot", fmt::format("{:.2f} m", d)));
       }
