@@ -82,8 +82,32 @@ class LocalDaemon {
   pid_t pid() const { return pid_; }
 
   // Freeze (SIGSTOP) and thaw (SIGCONT) the daemon: a daemon that is there but never answers.
+  // kill() only queues the signal: pause() returns once every thread of the daemon is stopped
+  // (at most 2 s), so that a request sent next is not answered in the moment before (a fast
+  // plan, under 1 ms, was).
   void pause() const {
-    if (pid_ > 0) kill(pid_, SIGSTOP);
+    if (pid_ <= 0) return;
+    kill(pid_, SIGSTOP);
+    for (int i = 0; i < 2000 && !stopped(); ++i) usleep(1000);
+  }
+  // Every thread of the daemon stopped (state T in /proc/PID/task/*/stat).
+  bool stopped() const {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::path tasks = "/proc/" + std::to_string(pid_) + "/task";
+    bool any = false;
+    for (const auto& t : fs::directory_iterator(tasks, ec)) {
+      FILE* f = std::fopen((t.path() / "stat").c_str(), "r");
+      if (f == nullptr) continue;
+      char buf[512] = {0};
+      const size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+      std::fclose(f);
+      const char* close = std::strrchr(buf, ')');  // the name may hold spaces and parentheses
+      if (n == 0 || close == nullptr || close[1] != ' ') return false;
+      if (close[2] != 'T' && close[2] != 't') return false;
+      any = true;
+    }
+    return any;
   }
   void resume() const {
     if (pid_ > 0) kill(pid_, SIGCONT);
