@@ -273,7 +273,34 @@ class RssSampler {
 // ---------------------------------------------------------------------------------------------
 // The scenario (as bench_server): a two-agent race driven by its own plans.
 
-const char* kAgents[2] = {"ego", "opp"};
+// The race's agents (--agents N): "ego" (RAPID) and reactive MPC opponents, "opp" when there is
+// one, else "opp1" .. "opp<N-1>". Set once in main before any race is made.
+int g_agents = 2;
+std::string agent_id(int i) {
+  if (i == 0) return "ego";
+  return g_agents == 2 ? "opp" : "opp" + std::to_string(i);
+}
+
+Json scenario_agents() {
+  Json out = Json::array();
+  for (int i = 0; i < g_agents; ++i)
+    out.push_back(agent_id(i) +
+                  (i == 0 ? ": dubins, rapid, v_max 2.4" : ": dubins, reactive, 2.5"));
+  return out;
+}
+
+// POST /api/v1/races body: as bench_server's for 2 agents.
+std::string race_body() {
+  if (g_agents == 2) return race_definition();
+  Json agents = Json::array();
+  for (int i = 0; i < g_agents; ++i) {
+    agents.push_back({{"id", agent_id(i)},
+                      {"model", "dubins"},
+                      {"v_max", i == 0 ? 2.4 : 2.5},
+                      {"planner", i == 0 ? "rapid" : "reactive"}});
+  }
+  return Json{{"track", "hairpin"}, {"agents", agents}}.dump();
+}
 
 // A plan the client got a 200 for: what the crash check looks for in the race's log.
 struct Served {
@@ -287,16 +314,21 @@ struct Served {
 // One race across every phase: its closed-loop states, its request counter, what it was served.
 struct RaceState {
   std::string id;
-  std::vector<double> states[2];
+  std::vector<std::vector<double>> states;  // one per agent (agent_id order)
   int step = 0;
   long next_k = 0;             // the next request's index
   long applied_k = -1;         // the newest answer whose plans the states come from
   std::vector<Served> served;  // every 200, in the order received
   std::set<long> unanswered;   // requests that ended in a transport error (answer never read)
 
+  // The grid: slot k 0.5 + 1.2 k m behind the start line, alternately 0.35 m left and right;
+  // moved forward as a whole when the last slot would be less than 0.5 m into the (open) track.
   void restart(const Track& t) {
-    states[0] = t.pose(t.start_s - 0.5, 0.35, 1.0);
-    states[1] = t.pose(t.start_s - 1.7, -0.35, 1.0);
+    const double last = t.start_s - 0.5 - 1.2 * (g_agents - 1);
+    const double shift = std::max(0.0, 0.5 - last);
+    states.resize(g_agents);
+    for (int k = 0; k < g_agents; ++k)
+      states[k] = t.pose(t.start_s - 0.5 - 1.2 * k + shift, k % 2 == 0 ? 0.35 : -0.35, 1.0);
     step = 0;
   }
 
@@ -308,9 +340,10 @@ struct RaceState {
     if (k <= applied_k) return;
     applied_k = k;
     const Json& plans = answer.at("plans");
-    for (int a = 0; a < 2; ++a) {
-      if (plans.contains(kAgents[a]) && plans[kAgents[a]].at("states").size() > 1) {
-        states[a] = plans[kAgents[a]]["states"][1].get<std::vector<double>>();
+    for (int a = 0; a < g_agents; ++a) {
+      const std::string id = agent_id(a);
+      if (plans.contains(id) && plans[id].at("states").size() > 1) {
+        states[a] = plans[id]["states"][1].get<std::vector<double>>();
       } else {  // no plan for this agent: constant speed and heading
         auto& x = states[a];
         x[0] += 0.1 * x[2] * std::cos(x[3]);
@@ -498,7 +531,7 @@ class LoadGenerator {
     }
     o.k = race.next_k++;
     Json states = Json::object();
-    for (int i = 0; i < 2; ++i) states[kAgents[i]] = race.states[i];
+    for (int i = 0; i < g_agents; ++i) states[agent_id(i)] = race.states[i];
     const Json request = {{"stamp", static_cast<double>(o.k) / spec.rate_hz},
                           {"states", std::move(states)},
                           {"ego", "ego"},
@@ -926,6 +959,7 @@ int usage(const char* message) {
       stderr,
       "bench_load: %s\n"
       "usage: bench_load [--rapid PATH] [--workers N] [--json FILE] [--check] [--quick] [--keep]\n"
+      "  [--agents N (2; in [2, 10]: the ego (RAPID) and N - 1 reactive MPC opponents a race)]\n"
       "  [--phases capacity,steady,overload,recovery,crash] [--capacity N (no search)]\n"
       "  [--start N (4)] [--max-races N (300)] [--resolution F (0.1)] [--probe S (8)]\n"
       "  [--probe-warmup S (2)] [--fraction F (0.7)] [--overload F (1.5)] [--duration S (60)]\n"
@@ -1015,7 +1049,7 @@ class Run {
     if (races_.size() >= n) return;
     HttpClient admin(endpoint_);
     while (races_.size() < n) {
-      const Answer a = admin.request(http::verb::post, "/api/v1/races", race_definition());
+      const Answer a = admin.request(http::verb::post, "/api/v1/races", race_body());
       if (a.status != 201) throw std::runtime_error("POST /api/v1/races: " + a.body);
       RaceState r;
       r.id = Json::parse(a.body).at("race_id").get<std::string>();
@@ -1082,7 +1116,7 @@ class Run {
   // recorded like the load's (the crash check looks for it in the log).
   Answer plan_once(HttpClient& admin, RaceState& race) {
     Json states = Json::object();
-    for (int i = 0; i < 2; ++i) states[kAgents[i]] = race.states[i];
+    for (int i = 0; i < g_agents; ++i) states[agent_id(i)] = race.states[i];
     const long k = race.next_k++;
     const std::string body = Json{
         {"stamp", static_cast<double>(k) / o_.rate_hz},
@@ -1194,7 +1228,7 @@ class Run {
                       {"limits", info.value("limits", Json::object())}};
     out_["scenario"] = {
         {"track", "hairpin"},
-        {"agents", {"ego: dubins, rapid, v_max 2.4", "opp: dubins, reactive, 2.5"}},
+        {"agents", scenario_agents()},
         {"feedback", "each agent's next planned state from the newest answer; 100-step episodes"},
         {"rate_hz", o_.rate_hz},
         {"deadline_ms", o_.deadline_ms},
@@ -1501,6 +1535,10 @@ int main(int argc, char** argv) {
     const double x = std::atof(v.c_str());
     if (a == "--rapid") {
       o.rapid = v;
+    } else if (a == "--agents") {
+      g_agents = static_cast<int>(x);
+      if (g_agents != x || g_agents < 2 || g_agents > 10)
+        return usage("--agents must be an integer in [2, 10]");
     } else if (a == "--workers") {
       o.workers = std::atoi(v.c_str());
     } else if (a == "--json") {
