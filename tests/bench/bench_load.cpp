@@ -1221,6 +1221,9 @@ class Run {
 
   int phases() {
     load_track();
+    // The daemon and its workers before any race exists: what "memory per race" is counted from.
+    idle_rss_kib_ = rss_kib(daemon_.pid());
+    for (pid_t c : children_of(daemon_.pid())) idle_rss_kib_ += rss_kib(c);
     HttpClient admin(endpoint_);
     const Json health = Json::parse(admin.request(http::verb::get, "/healthz").body);
     const Json info = Json::parse(admin.request(http::verb::get, "/api/v1/info").body);
@@ -1261,6 +1264,10 @@ class Run {
       steady = run_phase(gen, spec("steady", steady_n, o_.duration_s));
       out_["steady"] = steady->json;
       out_["steady"]["fraction_of_capacity"] = o_.fraction;
+      // (max RSS of the daemon and its workers in the steady run - before any race) / races.
+      out_["steady"]["idle_rss_mib"] = round3(idle_rss_kib_ / 1024.0);
+      out_["steady"]["memory_per_race_kib"] = round3(
+          (steady->json["rss"].value("max_total_mib", 0.0) * 1024.0 - idle_rss_kib_) / steady_n);
       // Only the daemon's clean deadline refusals may be tolerated (--tolerance), never
       // anything else.
       const long strict =
@@ -1494,6 +1501,7 @@ class Run {
   Endpoint endpoint_;
   Track track_;
   std::vector<RaceState> races_;
+  long idle_rss_kib_ = 0;
   OJson out_;
   OJson checks_ = OJson::array();
 };
