@@ -15,6 +15,21 @@ using namespace rapid::solver;  // the planning types the harness drives
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// A log entry at `time` with the true states and nothing planned yet (every per-agent field at
+// its "did not plan" value).
+SimStep blank_step(double time, const std::vector<Eigen::VectorXd>& states) {
+  const std::size_t n = states.size();
+  SimStep s;
+  s.time = time;
+  s.states = states;
+  s.controls.assign(n, std::nullopt);
+  s.solve_ms.assign(n, kNaN);
+  s.plan_status.assign(n, "");
+  s.iterations.assign(n, -1);
+  s.ego_plans.assign(n, std::nullopt);
+  return s;
+}
 constexpr double kClampTolerance = 1e-6;
 
 // Top 53 bits of the engine as a double in [0, 1): unlike std::uniform_real_distribution this is
@@ -279,14 +294,8 @@ Result<SimStepReport> SimSession::step() {
   report.plans.assign(n, {});
   report.alpha.assign(n, kNaN);
   report.fallback_reason.assign(n, "");
+  report.step = blank_step(time, states_);
   SimStep& record = report.step;
-  record.time = time;
-  record.states = states_;
-  record.controls.assign(n, std::nullopt);
-  record.solve_ms.assign(n, kNaN);
-  record.plan_status.assign(n, "");
-  record.iterations.assign(n, -1);
-  record.ego_plans.assign(n, std::nullopt);
 
   PlanRequest request;
   request.stamp = time;
@@ -381,15 +390,7 @@ Result<SimStepReport> SimSession::step() {
 
 void SimSession::finish(SimResult& result) const {
   const int n = static_cast<int>(agents_.size());
-  SimStep last;
-  last.time = steps_ * options_.dt;
-  last.states = states_;
-  last.controls.assign(n, std::nullopt);
-  last.solve_ms.assign(n, kNaN);
-  last.plan_status.assign(n, "");
-  last.iterations.assign(n, -1);
-  last.ego_plans.assign(n, std::nullopt);
-  result.log.push_back(std::move(last));
+  result.log.push_back(blank_step(steps_ * options_.dt, states_));
 
   result.steps = steps_;
   result.stalled =
