@@ -29,12 +29,12 @@ endfunction()
 # that starts calling into another file of theirs fails to link here: add that file.
 set(server_src ${PROJECT_SOURCE_DIR}/server/src)
 add_library(fuzz_server_readers STATIC ${server_src}/config.cpp ${server_src}/json_in.cpp
-                                       ${server_src}/race_json.cpp ${server_src}/request_target.cpp
-                                       ${server_src}/ws_message.cpp
-                                       ${PROJECT_SOURCE_DIR}/solver/io/src/options_json.cpp)
+                                       ${server_src}/race_engine.cpp ${server_src}/race_json.cpp
+                                       ${server_src}/request_target.cpp ${server_src}/sim_json.cpp
+                                       ${server_src}/worker_protocol.cpp ${server_src}/ws_message.cpp)
 target_include_directories(fuzz_server_readers PUBLIC ${server_src}
                                                       ${PROJECT_SOURCE_DIR}/solver/io/include)
-target_link_libraries(fuzz_server_readers PUBLIC rapid::solver rapid::sim
+target_link_libraries(fuzz_server_readers PUBLIC rapid::solver rapid::sim rapid::io
                                                  nlohmann_json::nlohmann_json)
 add_library(fuzz_track_reader STATIC ${PROJECT_SOURCE_DIR}/solver/io/src/track_files.cpp)
 target_include_directories(fuzz_track_reader PUBLIC ${PROJECT_SOURCE_DIR}/solver/io/include)

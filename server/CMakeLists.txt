@@ -4,14 +4,18 @@ find_package(spdlog REQUIRED)
 
 
 add_library(rapid_server STATIC
+  src/admission.cpp
   src/config.cpp
   src/frame.cpp
   src/http_server.cpp
   src/json_in.cpp
+  src/local_race.cpp
   src/log_context.cpp
   src/metrics.cpp
   src/openapi.cpp
+  src/race_engine.cpp
   src/race_json.cpp
+  src/race_log.cpp
   src/registry.cpp
   src/request_target.cpp
   src/routes.cpp
@@ -19,6 +23,8 @@ add_library(rapid_server STATIC
   src/sim_json.cpp
   src/worker.cpp
   src/worker_pool.cpp
+  src/worker_protocol.cpp
+  src/worker_race.cpp
   src/ws_message.cpp
 )
 add_library(rapid::server ALIAS rapid_server)

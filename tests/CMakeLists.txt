@@ -83,6 +83,13 @@ target_link_libraries(test_server_json PRIVATE rapid_doctest_main rapid::server 
 target_include_directories(test_server_json PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
 add_test(NAME test_server_json COMMAND test_server_json)
 
+# The daemon's admission control and in-process race host (its internals, hence server/src).
+add_executable(test_admission unit/test_admission.cpp)
+target_link_libraries(test_admission PRIVATE rapid_doctest_main rapid::server rapid::solver rapid::sim
+                                             rapid::io doctest::doctest nlohmann_json::nlohmann_json)
+target_include_directories(test_admission PRIVATE ${PROJECT_SOURCE_DIR}/server/src)
+add_test(NAME test_admission COMMAND test_admission)
+
 # Integration tests: the real daemon on loopback, driven with curl and the Python client
 # (tests/integration/run.sh installs clients/python into a venv of Debian's python3, made with
 # --system-site-packages for python3-websocket, in the build directory).

@@ -48,17 +48,28 @@ beast::error_code run_op(asio::io_context& ioc, Start&& start) {
 }  // namespace
 
 // One WebSocket connection: the plan exchange and, once asked, watch mode. Lives on its
-// connection's thread; send() may be called from any thread.
+// connection's thread; send() may be called from any thread. A plan message is answered by the
+// route of POST /api/v1/races/{id}/plan (one door: the same checks, token included, as HTTP).
 class WsSession : public Watcher, public std::enable_shared_from_this<WsSession> {
  public:
+  // `upgrade`: the upgrade request (its token is the plan messages').
   WsSession(asio::io_context& ioc, websocket::stream<beast::tcp_stream>& ws, std::string race,
-            bool may_plan, Registry* registry, const std::string& request_id)
+            const HttpRequest& upgrade, const Router* router, Registry* registry,
+            const std::string& request_id)
       : ioc_(ioc),
         ws_(ws),
         race_(std::move(race)),
-        may_plan_(may_plan),
+        router_(router),
         registry_(registry),
-        request_id_(request_id) {}
+        request_id_(request_id) {
+    plan_request_.method = "POST";
+    plan_request_.path = "/api/v1/races/" + race_ + "/plan";
+    plan_request_.authorization = upgrade.authorization;
+    if (auto it = upgrade.query.find("token"); it != upgrade.query.end()) {
+      plan_request_.query["token"] = it->second;
+    }
+    plan_request_.content_type = "application/json";
+  }
 
   bool send(std::string message) override {
     std::lock_guard lock(mutex_);
@@ -163,28 +174,32 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
   // Any exception would end this connection's thread and with it the daemon: a 500 instead, as
   // the HTTP routes answer.
   void on_message(const std::string& text) {
+    const auto started = std::chrono::steady_clock::now();
     Json id;
     try {
-      handle_message(text, &id);
+      handle_message(text, started, &id);
     } catch (const std::exception& e) {
       reply_error(id, api_error(500, "internal", e.what()));
     }
   }
 
-  void handle_message(const std::string& text, Json* id) {
+  void handle_message(const std::string& text, std::chrono::steady_clock::time_point started,
+                      Json* id) {
     auto message = parse_ws_message(text, id);
     set_log_request_id(request_id_ + "/" + (id->is_null() ? "-" : id->dump()));
     if (!message) return reply_error(*id, message.error());
     if (message->type == WsMessage::Type::plan) {
-      if (!may_plan_) {
-        return reply_error(*id, api_error(401, "unauthorized",
-                                          "plan messages need the token (?token= or header)"));
-      }
-      const auto started = std::chrono::steady_clock::now();
-      auto out = registry_->plan(race_, message->body, started);
-      if (!out) return reply_error(*id, out.error());
-      std::string prefix = "\"type\":\"plan\",\"id\":" + id->dump();
-      enqueue_direct(out->size() <= 2 ? "{" + prefix + "}" : "{" + prefix + "," + out->substr(1));
+      HttpRequest request = plan_request_;
+      request.started = started;
+      request.parsed_body = &message->body;
+      request.request_id = request_id_;
+      HttpResponse out = router_->handle(request);
+      // The route's answer, or its {"error": {...}}, as this message's reply.
+      const std::string prefix =
+          std::string(out.status == 200 ? "\"type\":\"plan\"" : "\"type\":\"error\"") +
+          ",\"id\":" + id->dump();
+      enqueue_direct(out.body.size() <= 2 ? "{" + prefix + "}"
+                                          : "{" + prefix + "," + out.body.substr(1));
     } else {
       if (watching_) return;
       const std::int64_t from = message->from;
@@ -238,7 +253,8 @@ class WsSession : public Watcher, public std::enable_shared_from_this<WsSession>
   asio::io_context& ioc_;
   websocket::stream<beast::tcp_stream>& ws_;
   std::string race_;
-  bool may_plan_;
+  const Router* router_;
+  HttpRequest plan_request_;  // POST .../plan with the upgrade's token
   Registry* registry_;
   std::string request_id_;
   beast::flat_buffer buffer_;
@@ -502,8 +518,7 @@ struct HttpServer::Impl {
           r.headers.emplace_back("WWW-Authenticate", "Bearer");
           write_response(ioc, stream, r, false, request.request_id);
         } else if (race) {
-          serve_websocket(ioc, stream, std::move(req), *race, router->authorized(request),
-                          request.request_id);
+          serve_websocket(ioc, stream, std::move(req), *race, request, request.request_id);
         } else {
           write_response(ioc, stream,
                          error_response(api_error(404, "not_found", "no WebSocket route here")),
@@ -538,8 +553,8 @@ struct HttpServer::Impl {
   }
 
   void serve_websocket(asio::io_context& ioc, beast::tcp_stream& stream,
-                       http::request<http::string_body> req, const std::string& race, bool may_plan,
-                       const std::string& request_id) {
+                       http::request<http::string_body> req, const std::string& race,
+                       const HttpRequest& upgrade, const std::string& request_id) {
     // Unknown races are refused before the upgrade, with a JSON 404.
     if (!registry->get_race(race)) {
       write_response(ioc, stream, error_response(api_error(404, "not_found", "no race " + race)),
@@ -554,7 +569,8 @@ struct HttpServer::Impl {
     if (ec) return;
     spdlog::info("WebSocket open on race {}", race);
     metrics->ws_opened();
-    auto session = std::make_shared<WsSession>(ioc, ws, race, may_plan, registry, request_id);
+    auto session =
+        std::make_shared<WsSession>(ioc, ws, race, upgrade, router, registry, request_id);
     const std::uint64_t closer =
         add_closer([&ioc, session] { asio::post(ioc, [session] { session->shutdown(); }); });
     if (stopping) session->shutdown();

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "api_error.hpp"
+#include "json_in.hpp"
 
 namespace rapid::server {
 
@@ -19,6 +20,9 @@ struct HttpRequest {
   std::map<std::string, std::string> query;
   std::map<std::string, std::string> params;  // {name} segments of the matched route
   std::string body;
+  // A WebSocket plan message's request, parsed already (`body` is then empty): the message goes
+  // through the same route as POST .../plan.
+  const Json* parsed_body = nullptr;
   std::string content_type;
   std::string authorization;
   std::string request_id;

@@ -6,8 +6,10 @@
 #include <cmath>
 #include <random>
 
+#include "local_race.hpp"
 #include "rapid/io/track_files.hpp"
 #include "rapid/sim/builtin_tracks.hpp"
+#include "worker_race.hpp"
 
 namespace rapid::server {
 
@@ -43,11 +45,6 @@ std::int64_t now_ms() {
       .count();
 }
 
-// The worker reads the same clock (CLOCK_MONOTONIC).
-std::int64_t monotonic_ns(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(t.time_since_epoch()).count();
-}
-
 std::string new_race_id() {
   static std::mutex mutex;
   static std::mt19937_64 rng{std::random_device{}()};
@@ -56,12 +53,6 @@ std::string new_race_id() {
   std::snprintf(buf, sizeof buf, "r%012llx",
                 static_cast<unsigned long long>(rng() & 0xffffffffffffULL));
   return buf;
-}
-
-// `{"a":1}` with `"seq":N,` (and more) inserted after the brace.
-std::string with_prefix(const std::string& prefix, const std::string& body) {
-  if (body.size() <= 2) return "{" + prefix + "}";
-  return "{" + prefix + "," + body.substr(1);
 }
 
 std::string media_type(const std::string& content_type) {
@@ -75,17 +66,23 @@ std::string media_type(const std::string& content_type) {
 }  // namespace
 
 struct Registry::Race {
-  std::string id;
+  Race(std::string race_id, store::Store* store) : id(race_id), log(store, std::move(race_id)) {}
+  const std::string id;
   RaceDef def;
   Json def_json;
   std::int64_t created_ms = 0;
-  int worker = 0;
   std::atomic<int> in_flight{0};
   std::atomic<std::int64_t> plans_served{0};
-  std::mutex mutex;  // log order, watchers, sim state
-  std::string sim_state = "idle";
-  std::vector<std::shared_ptr<Watcher>> watchers;
-  bool deleted = false;
+  RaceLog log;
+  mutable std::mutex state_mutex;
+  std::string sim_state = "idle";  // the simulation's last known state (its sim_state events)
+  // Last, so destroyed first: its simulation's thread logs into `log`.
+  std::unique_ptr<RaceHost> host;
+
+  std::string state() const {
+    std::lock_guard lock(state_mutex);
+    return sim_state;
+  }
 };
 
 Expected<std::unique_ptr<Registry>> Registry::open(const ServerConfig& config, std::string exe,
@@ -108,12 +105,10 @@ Expected<std::unique_ptr<Registry>> Registry::open(const ServerConfig& config, s
     r->tracks_[name] = std::move(e);
   }
   int workers = config.workers;
-  if (workers <= 0) workers = std::max(1u, std::thread::hardware_concurrency());
-  Registry* self = r.get();
-  r->pool_ = std::make_unique<WorkerPool>(
-      workers, std::move(exe), config.limits.queue_per_worker,
-      [self](int w, const Json& h, std::string&& b) { self->on_event(w, h, std::move(b)); },
-      [self](int w) { self->on_restart(w); });
+  if (workers <= 0) workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  r->config_.workers = workers;
+  r->admission_ = std::make_unique<Admission>(workers, workers * config.limits.queue_per_worker);
+  r->exe_ = std::move(exe);
   r->reload();
   return r;
 }
@@ -123,7 +118,40 @@ Registry::~Registry() {
 }
 
 void Registry::shutdown() {
-  if (pool_) pool_->shutdown();
+  {
+    std::lock_guard lock(pool_mutex_);
+    if (pool_) pool_->shutdown();
+  }
+  // The hosts go first: a simulation's thread ends with its LocalRace.
+  std::vector<std::shared_ptr<Race>> races;
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& [id, r] : races_) races.push_back(r);
+  }
+  for (auto& r : races) r->host.reset();
+}
+
+WorkerPool* Registry::pool() {
+  std::lock_guard lock(pool_mutex_);
+  if (!pool_) {
+    pool_ = std::make_unique<WorkerPool>(
+        config_.workers, exe_, config_.limits.queue_per_worker,
+        [this](int, wire::Event&& e) {
+          if (auto r = find(e.race)) on_sim_event(*r, std::move(e.event));
+        },
+        [this](int w) { on_restart(w); });
+  }
+  return pool_.get();
+}
+
+int Registry::worker_restarts() const {
+  std::lock_guard lock(pool_mutex_);
+  return pool_ ? pool_->restarts() : 0;
+}
+
+std::uint64_t Registry::plans_skipped() const {
+  std::lock_guard lock(pool_mutex_);
+  return skipped_.load() + (pool_ ? pool_->skipped() : 0);
 }
 
 int Registry::race_count() const {
@@ -168,18 +196,16 @@ void Registry::reload() {
                     def.error().field);
       continue;
     }
-    auto race = std::make_shared<Race>();
-    race->id = rec.id;
+    auto race = std::make_shared<Race>(rec.id, store_.get());
     race->def = std::move(*def);
     race->def_json = race_def_json(race->def);
     race->created_ms = rec.created_ms;
-    race->worker = static_cast<int>(order_.size()) % pool_->size();
-    if (auto ok = open_in_worker(*race); !ok) {
+    if (auto ok = open_host(*race); !ok) {
       spdlog::error("stored race {} cannot be opened: {}", rec.id, ok.error().message);
       continue;
     }
     {
-      // The workers' reader threads (a worker restart) may look races up meanwhile.
+      // A worker's reader thread (its restart) may look races up meanwhile.
       std::lock_guard lock(mutex_);
       races_[rec.id] = race;
       order_.push_back(rec.id);
@@ -201,36 +227,40 @@ std::shared_ptr<Registry::Race> Registry::find(const std::string& id) const {
   return it == races_.end() ? nullptr : it->second;
 }
 
-Expected<bool> Registry::open_in_worker(Race& race) {
+Expected<bool> Registry::open_host(Race& race) {
+  std::shared_ptr<const solver::Track> track;
   std::string track_json;
   {
     std::lock_guard lock(mutex_);  // an upload may be inserting into tracks_
     const auto it = tracks_.find(race.def.track);
     if (it == tracks_.end()) return api_error(500, "internal", "track vanished");
-    track_json = it->second.worker_json;
+    track = it->second.track;
+    if (race.def.options.solver == solver::SolverKind::ipopt) track_json = it->second.worker_json;
   }
-  Json request = {
-      {"op", "open_race"}, {"race", race.id}, {"definition", race.def_json}, {"track", track_json}};
-  auto reply = pool_->call(race.worker, std::move(request),
-                           std::chrono::milliseconds(config_.limits.request_timeout_ms));
-  if (!reply) return reply.error();
+  Race* r = &race;
+  if (race.def.options.solver != solver::SolverKind::ipopt) {
+    race.host = std::make_unique<LocalRace>(
+        race.def, std::move(track), admission_.get(), config_.limits.deadline_margin_ms,
+        [this, r](SimEvent&& e) { on_sim_event(*r, std::move(e)); }, &skipped_);
+    return true;
+  }
+  // MUMPS is not thread-safe: the race goes to the worker process with the fewest races.
+  WorkerPool* workers = pool();
+  std::vector<int> load(static_cast<std::size_t>(workers->size()), 0);
+  {
+    std::lock_guard lock(mutex_);
+    for (const auto& [id, other] : races_) {
+      if (other->host->worker() >= 0) {
+        ++load[static_cast<std::size_t>(other->host->worker())];
+      }
+    }
+  }
+  const int worker = static_cast<int>(std::min_element(load.begin(), load.end()) - load.begin());
+  auto host = WorkerRace::open(race.id, race.def_json, std::move(track_json), workers, worker,
+                               config_.limits);
+  if (!host) return host.error();
+  race.host = std::move(*host);
   return true;
-}
-
-Expected<WorkerReply> Registry::call_race(
-    Race& race, Json request, std::optional<std::chrono::steady_clock::time_point> start_by) {
-  const auto timeout = std::chrono::milliseconds(config_.limits.request_timeout_ms);
-  auto reply = pool_->call(race.worker, request, timeout, start_by);
-  if (reply || reply.error().code != "race_not_open") return reply;
-  // The worker was restarted and has not reopened this race yet: open it now and ask again.
-  if (auto ok = open_in_worker(race); !ok) {
-    return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
-  }
-  reply = pool_->call(race.worker, std::move(request), timeout, start_by);
-  if (!reply && reply.error().code == "race_not_open") {
-    return api_error(503, "worker_restarted", "the solver worker is restarting; retry");
-  }
-  return reply;
 }
 
 Json Registry::list_tracks() const {
@@ -305,31 +335,32 @@ Expected<Json> Registry::create_race(const Json& body, std::optional<std::string
     return track_of(n);
   });
   if (!def) return def.error();
-  auto race = std::make_shared<Race>();
-  race->def = std::move(*def);
-  race->def_json = race_def_json(race->def);
-  race->created_ms = now_ms();
+  std::shared_ptr<Race> race;
   {
     std::lock_guard lock(mutex_);
-    if (static_cast<int>(races_.size()) >= config_.limits.max_races) {
+    if (static_cast<int>(races_.size() + creating_.size()) >= config_.limits.max_races) {
       return api_error(422, "out_of_range",
                        "the daemon holds " + std::to_string(config_.limits.max_races) +
                            " races already: delete some",
                        "");
     }
+    auto taken = [&](const std::string& id) {
+      return races_.count(id) != 0 || creating_.count(id) != 0;
+    };
+    std::string id;
     do {
-      race->id = fixed_id ? *fixed_id : new_race_id();
-    } while (!fixed_id && races_.count(race->id) != 0);
-    if (races_.count(race->id) != 0) return api_error(409, "race_exists", "race exists");
-    // The worker with the fewest races.
-    std::vector<int> load(static_cast<std::size_t>(pool_->size()), 0);
-    for (const auto& [id, r] : races_) ++load[static_cast<std::size_t>(r->worker)];
-    race->worker = static_cast<int>(std::min_element(load.begin(), load.end()) - load.begin());
-    races_[race->id] = race;  // reserved; removed again below on failure
+      id = fixed_id ? *fixed_id : new_race_id();
+    } while (!fixed_id && taken(id));
+    if (taken(id)) return api_error(409, "race_exists", "race exists");
+    creating_.insert(id);  // the race is listed once its host is ready
+    race = std::make_shared<Race>(id, store_.get());
+    race->def = std::move(*def);
+    race->def_json = race_def_json(race->def);
+    race->created_ms = now_ms();
   }
   auto fail = [&](ApiError e) -> Expected<Json> {
     std::lock_guard lock(mutex_);
-    races_.erase(race->id);
+    creating_.erase(race->id);
     return e;
   };
   std::string error;
@@ -337,18 +368,22 @@ Expected<Json> Registry::create_race(const Json& body, std::optional<std::string
                         &error)) {
     return fail(api_error(500, "internal", "cannot store the race: " + error));
   }
-  if (auto ok = open_in_worker(*race); !ok) {
+  if (auto ok = open_host(*race); !ok) {
     store_->delete_race(race->id);
     return fail(ok.error());
   }
   {
     std::lock_guard lock(mutex_);
+    creating_.erase(race->id);
+    races_[race->id] = race;
     order_.push_back(race->id);
     if (metrics_) metrics_->set_races(static_cast<int>(races_.size()));
   }
-  spdlog::info("race {} created (track {}, {} agents, solver {}, worker {})", race->id,
-               race->def.track, race->def.agents.size(),
-               solver::to_string(race->def.options.solver), race->worker);
+  const int worker = race->host->worker();
+  spdlog::info("race {} created (track {}, {} agents, solver {}, {})", race->id, race->def.track,
+               race->def.agents.size(), solver::to_string(race->def.options.solver),
+               worker < 0 ? std::string("planned on the daemon's threads")
+                          : "worker " + std::to_string(worker));
   return Json{{"race_id", race->id}};
 }
 
@@ -364,11 +399,7 @@ Json Registry::list_races() const {
   for (const auto& r : races) {
     Json ids = Json::array();
     for (const auto& a : r->def.agents) ids.push_back(a.spec.id);
-    std::string state;
-    {
-      std::lock_guard lock(r->mutex);
-      state = r->sim_state;
-    }
+    const std::string state = r->state();
     out.push_back({{"race_id", r->id},
                    {"track", r->def.track},
                    {"agents", std::move(ids)},
@@ -384,18 +415,14 @@ Expected<Json> Registry::get_race(const std::string& id) const {
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
   Json ids = Json::array();
   for (const auto& a : r->def.agents) ids.push_back(a.spec.id);
-  std::string state;
-  {
-    std::lock_guard lock(r->mutex);
-    state = r->sim_state;
-  }
+  const std::string state = r->state();
   return Json{{"race_id", r->id},
               {"track", r->def.track},
               {"agents", std::move(ids)},
               {"created", r->created_ms},
               {"plans_served", r->plans_served.load()},
               {"simulation", state},
-              {"log_records", store_->log_size(r->id)},
+              {"log_records", r->log.size()},
               {"definition", r->def_json}};
 }
 
@@ -410,39 +437,13 @@ Expected<Json> Registry::delete_race(const std::string& id) {
     order_.erase(std::remove(order_.begin(), order_.end(), id), order_.end());
     if (metrics_) metrics_->set_races(static_cast<int>(races_.size()));
   }
-  std::vector<std::shared_ptr<Watcher>> watchers;
-  {
-    std::lock_guard lock(r->mutex);
-    r->deleted = true;
-    watchers.swap(r->watchers);
-  }
+  r->log.close();
   store_->delete_race(id);
-  pool_->call(r->worker, Json{{"op", "close_race"}, {"race", id}},
-              std::chrono::milliseconds(config_.limits.request_timeout_ms));
-  for (auto& w : watchers) w->send(R"({"type":"race_deleted"})");
+  // Its host (planners, simulation thread, the race in its worker) goes with the last request
+  // that still holds the race.
   update_sim_gauge();
   spdlog::info("race {} deleted", id);
   return Json{{"deleted", id}};
-}
-
-void Registry::record(Race& race, const std::string& kind, const std::string& body) {
-  std::lock_guard lock(race.mutex);
-  if (race.deleted) return;
-  std::string error;
-  const std::int64_t seq = store_->append_log(race.id, kind, body, &error);
-  if (seq <= 0) {
-    spdlog::error("race {}: log append failed ({}): the {} record is not kept", race.id, error,
-                  kind);
-    return;
-  }
-  if (race.watchers.empty()) return;
-  const std::string type = kind == "plan" ? "plan_served" : kind;
-  const std::string message =
-      with_prefix("\"type\":\"" + type + "\",\"seq\":" + std::to_string(seq), body);
-  auto& ws = race.watchers;
-  ws.erase(std::remove_if(ws.begin(), ws.end(),
-                          [&](const std::shared_ptr<Watcher>& w) { return !w->send(message); }),
-           ws.end());
 }
 
 Expected<std::string> Registry::plan(const std::string& id, const Json& body,
@@ -458,12 +459,9 @@ Expected<std::string> Registry::plan_unmetered(const std::string& id, const Json
                                                std::string_view raw) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  {
-    std::lock_guard lock(r->mutex);
-    if (r->sim_state == "running" || r->sim_state == "paused") {
-      return api_error(409, "race_busy",
-                       "the race is being simulated by the daemon: stop or reset it first");
-    }
+  if (const std::string state = r->state(); state == "running" || state == "paused") {
+    return api_error(409, "race_busy",
+                     "the race is being simulated by the daemon: stop or reset it first");
   }
   std::shared_ptr<const solver::Track> track;
   {
@@ -478,66 +476,34 @@ Expected<std::string> Registry::plan_unmetered(const std::string& id, const Json
         api_error(429, "too_many_requests",
                   "this race has " + std::to_string(config_.limits.queue_per_race) +
                       " plan requests waiting already"),
-        pool_->drain_ms(r->worker));
+        r->host->drain_ms());
   }
-  // Admission, for a plan with a deadline: one that its busy worker is expected to answer only
-  // after the deadline (its queue times the recent time per plan) is refused now: queued, it
-  // would be a fallback at best, and the solves that can still be on time would wait behind it
-  // (an idle worker starts it at once, and the solver keeps to the deadline). One that the
-  // worker has not started by deadline + limits.deadline_margin_ms is answered 503 then (the
-  // worker's answer, when it comes, is dropped). A started plan is waited for: the solver keeps
-  // to what is left of the deadline.
   const double deadline_ms = call->request.deadline_ms.value_or(r->def.options.deadline_ms);
-  std::optional<std::chrono::steady_clock::time_point> start_by;
-  if (deadline_ms > 0) {
-    const double expected_ms = pool_->expected_answer_ms(r->worker);
-    if (expected_ms > deadline_ms) {
-      --r->in_flight;
-      // Retry when the worker's queue has shrunk enough for a plan to be on time.
-      return with_retry_after(
-          api_error(503, "overloaded",
-                    "the solver worker would answer in ~" +
-                        std::to_string(static_cast<long>(expected_ms)) +
-                        " ms, after this plan's deadline of " +
-                        std::to_string(static_cast<long>(deadline_ms)) + " ms; retry later"),
-          std::max(1.0, expected_ms - deadline_ms));
-    }
-    start_by = started + std::chrono::microseconds(static_cast<long>(deadline_ms * 1000)) +
-               std::chrono::milliseconds(config_.limits.deadline_margin_ms);
-  }
-  // The deadline counts from the request's arrival (its headers read): the worker subtracts the
-  // time since then from the solver's budget.
-  Json request = {{"op", "plan"},
-                  {"race", r->id},
-                  {"call", plan_call_json(*call)},
-                  {"queued_ns", monotonic_ns(started)}};
-  // The worker skips a plan it would only start after start_by (this call has answered 503 by
-  // then): under overload its time goes to plans that can still be on time.
-  if (start_by) request["start_by_ns"] = monotonic_ns(*start_by);
-  auto reply = call_race(*r, std::move(request), start_by);
+  auto answer = r->host->plan(*call, started, deadline_ms);
   --r->in_flight;
-  if (!reply) return reply.error();
+  if (!answer) return answer.error();
   ++r->plans_served;
   // The request as received (it parsed as one JSON object, so it embeds as one) unless it spans
-  // lines (the log is JSON lines); the answer as the worker wrote it.
-  std::string entry = "{\"request\":";
+  // lines (the log is JSON lines); the answer as the planner's host wrote it.
+  std::string entry;
+  entry.reserve(raw.size() + answer->body.size() + 32);
+  entry += "{\"request\":";
   if (raw.empty() || raw.find_first_of("\r\n") != std::string_view::npos) {
     entry += body.dump(-1, ' ', false, Json::error_handler_t::replace);
   } else {
     entry += raw;
   }
   entry += ",\"response\":";
-  entry += reply->body;
+  entry += answer->body;
   entry += '}';
-  record(*r, "plan", entry);
+  r->log.record("plan", entry);
   if (metrics_) {
     const double latency =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    metrics_->plan_served(reply->header.value("planner", ""), latency,
-                          reply->header.value("solve_ms", 0.0) * 1e-3,
-                          reply->header.value("status", ""), reply->header.value("reason", ""));
+    metrics_->plan_served(answer->planner, latency, answer->solve_ms * 1e-3, answer->status,
+                          answer->reason);
   }
-  return std::move(reply->body);
+  return std::move(answer->body);
 }
 
 Expected<Json> Registry::simulate(const std::string& id, const Json& body) {
@@ -556,56 +522,34 @@ Expected<Json> Registry::simulate(const std::string& id, const Json& body) {
   if ((*action == "start" || *action == "step") && r->in_flight.load() > 0) {
     return api_error(409, "race_busy", "plan requests are in flight for this race", "action");
   }
-  Json request = {{"op", "simulate"}, {"race", r->id}, {"action", *action}};
-  if (realtime) request["realtime"] = *realtime;
-  auto reply = call_race(*r, std::move(request));
-  if (!reply) return reply.error();
-  if (*action == "reset") record(*r, "sim_reset", "{}");
-  auto state = parse_json_body(reply->body);
-  if (!state) return api_error(500, "internal", "worker answered no state");
+  auto state = r->host->simulate(*action, realtime);
+  if (!state) return state.error();
+  if (*action == "reset") r->log.record("sim_reset", "{}");
   {
-    std::lock_guard lock(r->mutex);
+    std::lock_guard lock(r->state_mutex);
     r->sim_state = state->value("state", "idle");
   }
   update_sim_gauge();
-  return *state;
+  return state;
 }
 
 Expected<Json> Registry::simulation(const std::string& id) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  auto reply = call_race(*r, Json{{"op", "sim_state"}, {"race", r->id}});
-  if (!reply) return reply.error();
-  auto state = parse_json_body(reply->body);
-  if (!state) return api_error(500, "internal", "worker answered no state");
-  return *state;
+  return r->host->sim_state();
 }
 
 Expected<bool> Registry::read_log(const std::string& id, std::int64_t from, std::int64_t limit,
                                   const std::function<bool(const std::string&)>& visit) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  std::string error;
-  const bool ok = store_->read_log(
-      id, std::max<std::int64_t>(from, 1), limit,
-      [&](std::int64_t seq, std::string_view kind, std::string_view body) {
-        return visit(with_prefix(
-            "\"seq\":" + std::to_string(seq) + ",\"kind\":\"" + std::string(kind) + "\"",
-            std::string(body)));
-      },
-      &error);
-  if (!ok) return api_error(500, "internal", "cannot read the log: " + error);
-  return true;
+  return r->log.read(from, limit, visit);
 }
 
 Expected<std::int64_t> Registry::watch(const std::string& id, std::shared_ptr<Watcher> w) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  // Under the race's lock no record is appended: every later record reaches the watcher live.
-  std::lock_guard lock(r->mutex);
-  const std::int64_t last = store_->log_size(id);
-  r->watchers.push_back(std::move(w));
-  return last;
+  return r->log.watch(std::move(w));
 }
 
 Expected<std::int64_t> Registry::replay(const std::string& id, std::int64_t from, std::int64_t to,
@@ -613,47 +557,22 @@ Expected<std::int64_t> Registry::replay(const std::string& id, std::int64_t from
                                         const std::function<void(std::string)>& visit) {
   auto r = find(id);
   if (!r) return api_error(404, "not_found", "no race '" + id + "'");
-  std::int64_t last = from - 1;
-  std::string error;
-  const bool ok = store_->read_log(
-      id, from, std::min(limit, to - from + 1),
-      [&](std::int64_t seq, std::string_view kind, std::string_view body) {
-        if (seq > to) return false;
-        const std::string type = kind == "plan" ? "plan_served" : std::string(kind);
-        visit(with_prefix(
-            "\"type\":\"" + type + "\",\"seq\":" + std::to_string(seq) + ",\"replay\":true",
-            std::string(body)));
-        last = seq;
-        return true;
-      },
-      &error);
-  if (!ok) return api_error(500, "internal", "cannot read the log: " + error);
-  return last;
+  return r->log.replay(from, to, limit, visit);
 }
 
 void Registry::unwatch(const std::string& id, const Watcher* w) {
-  auto r = find(id);
-  if (!r) return;
-  std::lock_guard lock(r->mutex);
-  auto& ws = r->watchers;
-  ws.erase(std::remove_if(ws.begin(), ws.end(),
-                          [&](const std::shared_ptr<Watcher>& x) { return x.get() == w; }),
-           ws.end());
+  if (auto r = find(id)) r->log.unwatch(w);
 }
 
-void Registry::on_event(int /*worker*/, const Json& header, std::string&& body) {
-  auto r = find(header.value("race", ""));
-  if (!r) return;
-  const std::string event = header.value("event", "");
-  if (event == "sim_state") {
-    auto state = parse_json_body(body);
-    if (state) {
-      std::lock_guard lock(r->mutex);
-      r->sim_state = state->value("state", "idle");
+void Registry::on_sim_event(Race& race, SimEvent&& event) {
+  if (event.kind == "sim_state") {
+    if (auto state = parse_json_body(event.body)) {
+      std::lock_guard lock(race.state_mutex);
+      race.sim_state = state->value("state", "idle");
     }
     update_sim_gauge();
   }
-  if (event == "sim_step" || event == "sim_state") record(*r, event, body);
+  race.log.record(event.kind, event.body);
 }
 
 void Registry::on_restart(int worker) {
@@ -661,24 +580,26 @@ void Registry::on_restart(int worker) {
   {
     std::lock_guard lock(mutex_);
     for (const auto& [id, r] : races_) {
-      if (r->worker == worker) races.push_back(r);
+      if (r->host && r->host->worker() == worker) races.push_back(r);
     }
   }
   spdlog::error("solver worker {} died and was restarted; reopening its {} races (cold)", worker,
                 races.size());
   for (const auto& r : races) {
-    if (auto ok = open_in_worker(*r); !ok) {
-      spdlog::error("race {} could not be reopened: {}", r->id, ok.error().message);
+    if (auto* host = dynamic_cast<WorkerRace*>(r->host.get())) {
+      if (auto ok = host->reopen(); !ok) {
+        spdlog::error("race {} could not be reopened: {}", r->id, ok.error().message);
+      }
     }
     bool was_simulating;
     {
-      std::lock_guard lock(r->mutex);
+      std::lock_guard lock(r->state_mutex);
       was_simulating = r->sim_state != "idle";
       r->sim_state = "idle";
     }
     if (was_simulating) {
-      record(
-          *r, "sim_state",
+      r->log.record(
+          "sim_state",
           R"({"state":"idle","step":0,"time":0,"realtime":true,"note":"the solver worker restarted; the simulation was lost"})");
     }
   }
@@ -693,10 +614,7 @@ void Registry::update_sim_gauge() {
     for (const auto& [id, r] : races_) races.push_back(r);
   }
   int running = 0;
-  for (const auto& r : races) {
-    std::lock_guard lock(r->mutex);
-    running += r->sim_state == "running";
-  }
+  for (const auto& r : races) running += r->state() == "running";
   metrics_->set_simulations_running(running);
 }
 

@@ -1,7 +1,9 @@
 #pragma once
-// The daemon's state: tracks (built-in and uploaded), races and their assignment to solver
-// workers, each race's log and watchers. Every mutation is persisted (rapid::store) before it is
-// answered. JSON in, JSON text out; HTTP knows nothing of this beyond the calls below.
+// The daemon's state: tracks (built-in and uploaded) and races, each race with its log and
+// watchers (race_log.hpp) and its host, where its planners and simulation run (race_host.hpp: the
+// daemon's own threads for ipm, a solver worker process for Ipopt). Every mutation is persisted
+// (rapid::store) before it is answered. JSON in, JSON text out; HTTP knows nothing of this beyond
+// the calls below.
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -9,40 +11,38 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
+#include "admission.hpp"
 #include "config.hpp"
 #include "json_in.hpp"
 #include "metrics.hpp"
+#include "race_host.hpp"
 #include "race_json.hpp"
+#include "race_log.hpp"
 #include "rapid/store/store.hpp"
 #include "worker_pool.hpp"
 
 namespace rapid::server {
 
-// A watch-mode subscriber (a WebSocket session). send() must not block: it queues the message,
-// and returns false when the watcher cannot keep up (it is then dropped).
-class Watcher {
- public:
-  virtual ~Watcher() = default;
-  virtual bool send(std::string message) = 0;
-};
-
 class Registry {
  public:
-  // Opens the store in config.state_dir, starts the workers, reloads tracks and races.
+  // Opens the store in config.state_dir and reloads tracks and races. `exe` is this binary: the
+  // solver worker processes (for Ipopt races) run `exe worker`, started when the first such race
+  // is opened.
   static Expected<std::unique_ptr<Registry>> open(const ServerConfig& config, std::string exe,
                                                   Metrics* metrics);
   ~Registry();
-  void shutdown();  // waits for in-flight work; stops the workers
+  void shutdown();  // stops the simulations and the workers
 
   const ServerConfig& config() const { return config_; }
-  int workers() const { return pool_->size(); }
-  int worker_restarts() const { return pool_->restarts(); }
-  std::uint64_t plans_skipped() const { return pool_->skipped(); }
+  // Concurrent solves on the daemon's threads, and the number of worker processes for Ipopt.
+  int workers() const { return admission_->slots(); }
+  int worker_restarts() const;
+  std::uint64_t plans_skipped() const;
   int race_count() const;
-
   // Tracks.
   Json list_tracks() const;
   Expected<Json> get_track(const std::string& name) const;
@@ -76,9 +76,6 @@ class Registry {
   void unwatch(const std::string& id, const Watcher* w);
 
  private:
-  Expected<std::string> plan_unmetered(const std::string& id, const Json& body,
-                                       std::chrono::steady_clock::time_point started,
-                                       std::string_view raw);
   struct Race;
   struct TrackEntry {
     std::shared_ptr<const solver::Track> track;
@@ -86,16 +83,15 @@ class Registry {
     std::string worker_json;  // the track as our JSON format, for the workers
   };
   Registry() = default;
+  Expected<std::string> plan_unmetered(const std::string& id, const Json& body,
+                                       std::chrono::steady_clock::time_point started,
+                                       std::string_view raw);
   std::shared_ptr<Race> find(const std::string& id) const;
   std::shared_ptr<const solver::Track> track_of(const std::string& name) const;
-  Expected<bool> open_in_worker(Race& race);
-  // A request about `race` to its worker (given up on if not started by `start_by`, see
-  // WorkerPool::call); reopens the race there once if the worker (restarted) does not know it.
-  Expected<WorkerReply> call_race(
-      Race& race, Json request, std::optional<std::chrono::steady_clock::time_point> start_by = {});
-  // Appends to the race's log and sends `type`'s message to its watchers, in seq order.
-  void record(Race& race, const std::string& kind, const std::string& body);
-  void on_event(int worker, const Json& header, std::string&& body);
+  // Makes the race's host: on the daemon's threads, or in the worker with the fewest races.
+  Expected<bool> open_host(Race& race);
+  WorkerPool* pool();  // started on first use
+  void on_sim_event(Race& race, SimEvent&& event);
   void on_restart(int worker);
   void reload();
   void update_sim_gauge();
@@ -103,11 +99,16 @@ class Registry {
   ServerConfig config_;
   Metrics* metrics_ = nullptr;
   std::unique_ptr<store::Store> store_;
+  std::unique_ptr<Admission> admission_;
+  std::atomic<std::uint64_t> skipped_{0};  // plans given up on by the daemon's threads
+  std::string exe_;
+  mutable std::mutex pool_mutex_;  // pool_'s creation
   std::unique_ptr<WorkerPool> pool_;
   mutable std::mutex mutex_;  // tracks_, races_, order_
   std::map<std::string, TrackEntry> tracks_;
-  std::map<std::string, std::shared_ptr<Race>> races_;
-  std::vector<std::string> order_;  // race ids in creation order
+  std::map<std::string, std::shared_ptr<Race>> races_;  // each with its host
+  std::set<std::string> creating_;                      // ids of races being created
+  std::vector<std::string> order_;                      // race ids in creation order
 };
 
 }  // namespace rapid::server

@@ -17,7 +17,7 @@ extern char** environ;
 namespace rapid::server {
 
 struct WorkerPool::Pending {
-  std::promise<Expected<WorkerReply>> promise;
+  std::promise<Expected<wire::Reply>> promise;
   std::chrono::steady_clock::time_point sent;
   bool plan = false;  // a plan request: its time feeds the worker's time per request
 };
@@ -103,8 +103,8 @@ double WorkerPool::drain_ms(int worker) const {
   return std::max(1.0, w.in_flight.load() * w.service_ms.load());
 }
 
-Expected<WorkerReply> WorkerPool::call(
-    int worker, Json request, std::chrono::milliseconds timeout,
+Expected<wire::Reply> WorkerPool::call(
+    int worker, const wire::Request& request, std::chrono::milliseconds timeout,
     std::optional<std::chrono::steady_clock::time_point> start_by) {
   if (stopping_) return api_error(503, "overloaded", "the daemon is shutting down");
   Worker& w = *workers_[static_cast<std::size_t>(worker)];
@@ -114,7 +114,7 @@ Expected<WorkerReply> WorkerPool::call(
         drain_ms(worker));
   }
   auto pending = std::make_shared<Pending>();
-  pending->plan = request.value("op", "") == "plan";
+  pending->plan = std::holds_alternative<wire::Plan>(request);
   auto future = pending->promise.get_future();
   std::uint64_t id = 0;
   bool written = false;
@@ -122,8 +122,7 @@ Expected<WorkerReply> WorkerPool::call(
     // Ids are taken in write order, so a worker's oldest pending request is the one it is on.
     std::lock_guard lock(w.write_mutex);
     id = next_id_++;
-    request["id"] = id;
-    const std::string frame = request.dump();
+    const Frame frame = wire::encode(id, request);
     {
       std::lock_guard pending_lock(w.pending_mutex);
       w.pending[id] = pending;
@@ -135,7 +134,7 @@ Expected<WorkerReply> WorkerPool::call(
       fd = w.alive ? w.fd : -1;
     }
     pending->sent = std::chrono::steady_clock::now();
-    written = fd >= 0 && write_frame(fd, frame);
+    written = fd >= 0 && write_frame(fd, frame.header, frame.body);
   }
   if (!written) {
     std::lock_guard lock(w.pending_mutex);
@@ -164,11 +163,10 @@ Expected<WorkerReply> WorkerPool::call(
                             drain_ms(worker));
   }
   auto reply = future.get();
-  if (!reply && reply.error().status == 503 && reply.error().retry_after_ms <= 0 &&
-      reply.error().code == "overloaded") {
-    return with_retry_after(reply.error(), drain_ms(worker));  // the worker skipped it
-  }
-  return reply;
+  if (!reply || !reply->error) return reply;
+  if (reply->skipped) return with_retry_after(*reply->error, drain_ms(worker));
+  if (reply->not_open) return api_error(503, kRaceNotOpen, reply->error->message);
+  return *reply->error;
 }
 
 void WorkerPool::reader(int index) {
@@ -181,13 +179,14 @@ void WorkerPool::reader(int index) {
     }
     Frame frame;
     while (fd >= 0 && read_frame(fd, &frame)) {
-      Json header = Json::parse(frame.header, nullptr, false);
-      if (header.is_discarded()) continue;
-      if (header.contains("event")) {
-        if (on_event_) on_event_(index, header, std::move(frame.body));
+      auto message = wire::decode_from_worker(frame);
+      if (!message) continue;  // cannot happen: the worker is this executable
+      if (auto* event = std::get_if<wire::Event>(&*message)) {
+        if (on_event_) on_event_(index, std::move(*event));
         continue;
       }
-      const std::uint64_t id = header.value("id", std::uint64_t{0});
+      auto& reply = std::get<wire::Reply>(*message);
+      const std::uint64_t id = reply.id;
       std::shared_ptr<Pending> p;
       {
         std::lock_guard lock(w.pending_mutex);
@@ -198,7 +197,7 @@ void WorkerPool::reader(int index) {
           --w.in_flight;
         }
       }
-      const bool skipped = header.value("skipped", false);
+      const bool skipped = reply.skipped;
       if (skipped) ++skipped_;
       if (!p) continue;
       // The worker answers in order: this request kept it busy from when it was sent or the
@@ -213,15 +212,7 @@ void WorkerPool::reader(int index) {
         const double average = w.service_ms.load();
         w.service_ms = average == 0 ? busy_ms : 0.9 * average + 0.1 * busy_ms;
       }
-      if (header.value("ok", false)) {
-        p->promise.set_value(WorkerReply{std::move(header), std::move(frame.body)});
-      } else {
-        const Json& e = header["error"];
-        p->promise.set_value(
-            with_retry_after(api_error(e.value("status", 500), e.value("code", "internal"),
-                                       e.value("message", ""), e.value("field", "")),
-                             e.value("retry_after_ms", 0.0)));
-      }
+      p->promise.set_value(std::move(reply));
     }
     // The channel is closed: the worker died, or we are stopping.
     {

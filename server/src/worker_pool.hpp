@@ -1,7 +1,8 @@
 #pragma once
-// The daemon's side of its solver workers (worker.hpp): spawns them (this executable, `rapid
-// worker`), sends requests, matches replies, delivers events, and respawns a worker that died
-// (its races' planners restart cold). Thread-safe.
+// The daemon's side of its solver worker processes (worker.hpp; for races solved with Ipopt):
+// spawns them (this executable, `rapid worker`), sends worker_protocol.hpp requests, matches
+// replies, delivers events, and respawns a worker that died (its races' planners restart cold).
+// Thread-safe.
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -15,19 +16,16 @@
 #include <vector>
 
 #include "api_error.hpp"
-#include "json_in.hpp"
+#include "worker_protocol.hpp"
 
 namespace rapid::server {
 
-struct WorkerReply {
-  Json header;       // the worker's reply header (ok == true)
-  std::string body;  // its body, JSON text or empty
-};
+inline constexpr const char* kRaceNotOpen = "race_not_open";
 
 class WorkerPool {
  public:
-  // Events: (worker, header, body). Restarts: (worker) after a respawn, from a thread of its own.
-  using EventHandler = std::function<void(int, const Json&, std::string&&)>;
+  // Events: (worker, event). Restarts: (worker) after a respawn, from a thread of its own.
+  using EventHandler = std::function<void(int, wire::Event&&)>;
   using RestartHandler = std::function<void(int)>;
 
   // `exe`: the rapid binary; each worker runs `exe worker --fd 3`.
@@ -52,12 +50,14 @@ class WorkerPool {
   // refusals): the requests in it times its time per plan; at least 1 ms.
   double drain_ms(int worker) const;
 
-  // Sends `request` (an "id" is added) and waits for the reply. Errors: 503 overloaded (the
+  // Sends `request` and waits for the reply (ok: reply.error is empty). Errors: 503 overloaded (the
   // worker's queue is full, no reply within `timeout`, or the worker had not started the request
   // by `start_by`: the request then stays counted in flight until the worker answers it, and the
   // answer is dropped), 503 worker_restarted (the worker died while answering: it is respawned),
-  // or the worker's own error reply.
-  Expected<WorkerReply> call(int worker, Json request, std::chrono::milliseconds timeout,
+  // or the worker's own error reply; kRaceNotOpen when the worker does not hold the race (it
+  // was restarted: the caller opens the race again).
+  Expected<wire::Reply> call(int worker, const wire::Request& request,
+                             std::chrono::milliseconds timeout,
                              std::optional<std::chrono::steady_clock::time_point> start_by = {});
 
   // Stops accepting calls, closes the channels, waits for the workers to exit.

@@ -1,9 +1,10 @@
-"""Admission control of plans with a deadline (docs/api.md, docs/load.md): with one solver worker
-kept busy by a slow race (ten agents, horizon 50: about a second per plan), a plan of a
-light race that the worker is expected to answer only after its deadline is refused at once with
-503 overloaded; one admitted but not started by deadline + limits.deadline_margin_ms is answered
-503 then; neither is logged, and the worker's dropped answer does not reach a later request. A
-plan without a deadline, or sent to an idle worker, is never refused.
+"""Admission control of plans with a deadline (docs/api.md, docs/load.md): with one solve slot
+(--workers 1) kept busy by a slow race (a heavy plan: hundreds of light ones), a plan of a light race that
+the daemon expects to answer only after its deadline is refused at once with 503 overloaded; one
+admitted but not started by deadline + limits.deadline_margin_ms is answered 503 then; neither is
+logged, and a dropped request's answer does not reach a later request. A plan without a
+deadline, or sent to an idle daemon, is never refused. Both hosts of a race: the daemon's own
+threads (ipm, AdmissionTest) and a solver worker process (Ipopt, WorkerAdmissionTest).
 
 The slow race's plans take far longer than the light race's deadlines here on any machine, so no
 assertion depends on how fast the machine is (nothing is timed; sleeps only order events)."""
@@ -21,23 +22,31 @@ from harness import TIMEOUT_SCALE, DaemonTestCase, RapidClient, RapidError, Trac
 
 
 class AdmissionTest(DaemonTestCase):
+    """Races planned on the daemon's own threads (ipm): one solve slot."""
     daemon_args = ("--workers", "1")
-    # Heavy plans queue behind each other (about a second each when the machine is quiet, several
-    # when it is loaded): the daemon's request timeout must not be what ends them.
-    config = {"limits": {"deadline_margin_ms": 0,
+    solver = "ipm"
+    # Heavy: ipm at 14 agents, horizon 50 (about 0.3 s a plan here, quiet); Ipopt at 10 agents,
+    # horizon 50 (about a second). A light plan takes 1-2 ms with ipm, 5-10 with Ipopt: the
+    # light deadlines (`deadline_ms`) are far above a light plan's time and far below a heavy
+    # one's. Heavy plans queue behind each other (several seconds each when the machine is
+    # loaded): the daemon's request timeout must not be what ends them.
+    heavy_agents, heavy_horizon = 14, 50
+    deadline_ms = 20
+    config = {"limits": {"deadline_margin_ms": 0, "max_agents": 14,
                          "request_timeout_ms": int(120000 * TIMEOUT_SCALE)}}
 
     def setUp(self) -> None:
-        agents = [{"id": f"h{k}", "model": "dubins"} for k in range(10)]
-        # Heavy: 10 agents at horizon 50 on Ipopt (about a second a plan; the ipm solver takes
-        # a few tens of milliseconds, too little to hold the worker).
-        self.heavy = self.client.create_race(track="oval", agents=agents,
-                                             planner={"horizon": 50, "solver": "ipopt"})
-        grid = Track(self.client.track("oval")).grid(10, speed=2.0)
-        self.heavy_states = {f"h{k}": grid[k] for k in range(10)}
+        n = self.heavy_agents
+        agents = [{"id": f"h{k}", "model": "dubins"} for k in range(n)]
+        self.heavy = self.client.create_race(
+            track="oval", agents=agents,
+            planner={"horizon": self.heavy_horizon, "solver": self.solver})
+        grid = Track(self.client.track("oval")).grid(n, speed=2.0)
+        self.heavy_states = {f"h{k}": grid[k] for k in range(n)}
         self.light = self.client.create_race(track="hairpin", agents=[
             {"id": "ego", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
-            {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}])
+            {"id": "opp", "model": "dubins", "v_max": 2.5, "planner": "reactive"}],
+            planner={"solver": self.solver})
         self.light_states = {"ego": HAIRPIN_GRID[0], "opp": HAIRPIN_GRID[1]}
         self.stamp = 0
 
@@ -111,14 +120,14 @@ class AdmissionTest(DaemonTestCase):
         threads[0].join(300 * TIMEOUT_SCALE)  # one heavy plan answered: the worker's time per plan knows it
         # Two heavy plans are still ahead (one being solved): far beyond 50 ms. The wait to
         # retry is most of that (a heavy plan's time at least).
-        err = self.assert_overloaded(50, "deadline")
-        self.assertGreater(err.retry_after_ms, 50 * TIMEOUT_SCALE, err.body)
+        err = self.assert_overloaded(self.deadline_ms, "would answer in")
+        self.assertGreater(err.retry_after_ms, self.deadline_ms * TIMEOUT_SCALE, err.body)
         # Over HTTP it is also the Retry-After header, in whole seconds.
         self.stamp += 1
         status, headers, payload = self.client.request_raw(
             "POST", f"/api/v1/races/{self.light}/plan",
             json.dumps(self.client.plan_body(self.light_states, None, float(self.stamp), None,
-                                             50 * TIMEOUT_SCALE)))
+                                             self.deadline_ms * TIMEOUT_SCALE)))
         self.assertEqual(status, 503, payload[:300])
         retry = json.loads(payload)["error"]["retry_after_ms"]
         self.assertEqual(headers.get("retry-after"), str(max(1, math.ceil(retry / 1000))), headers)
@@ -129,7 +138,7 @@ class AdmissionTest(DaemonTestCase):
         stamps = [r["request"]["stamp"] for r in self.light_log()]
         self.assertEqual(stamps, [1.0, 2.0, 3.0], "a refused plan is not logged")
         # The worker is idle again: a deadline is no reason to refuse.
-        ans = self.light_plan(50)
+        ans = self.light_plan(self.deadline_ms)
         self.assertEqual(ans["stamp"], 6.0)
         self.assertEqual([r["request"]["stamp"] for r in self.light_log()], [1.0, 2.0, 3.0, 6.0])
 
@@ -141,9 +150,9 @@ class AdmissionTest(DaemonTestCase):
         skipped_before = self.counter("rapid_worker_skipped_plans_total")
         threads = self.heavy_in_background(1)
         time.sleep(0.1)  # the heavy plan is being solved
-        # Expected: two light plans' time, so admitted; but the heavy plan holds the worker far
-        # longer: not started by 60 ms (margin 0) -> 503 then.
-        self.assert_overloaded(60, "not started")
+        # Expected: two light plans' time, so admitted; but the heavy plan holds the slot far
+        # longer: not started by its deadline (margin 0) -> 503 then.
+        self.assert_overloaded(self.deadline_ms + 10, "not started")
         self.join(threads)
         # The worker reached it after the heavy plan, long past its start-by time: it skipped it
         # unsolved rather than spend a solve on an answer nobody waits for. The heavy answer can
@@ -174,6 +183,13 @@ class AdmissionTest(DaemonTestCase):
 
     def test_margin_is_a_reported_limit(self):
         self.assertEqual(self.client.info()["limits"]["deadline_margin_ms"], 0)
+
+
+class WorkerAdmissionTest(AdmissionTest):
+    """Races solved with Ipopt, in the one solver worker process."""
+    solver = "ipopt"
+    heavy_agents, heavy_horizon = 10, 50
+    deadline_ms = 50
 
 
 if __name__ == "__main__":

@@ -240,16 +240,22 @@ class PersistenceTest(unittest.TestCase):
 
 
 class WorkerRestartTest(unittest.TestCase):
-    """docs/api.md, How it runs: a solver worker that dies is restarted and its races reopened
-    (planners cold; a running simulation is lost and reported as idle)."""
+    """docs/api.md, How it runs: races solved with Ipopt live in solver worker processes (started
+    with the first such race); a worker that dies is restarted and its races reopened (planners
+    cold; a running simulation is lost and reported as idle). Races planned on the daemon's own
+    threads (ipm) need no worker."""
 
     def test_killed_worker_is_restarted(self):
         with Daemon(args=["--workers", "2"]) as d:
             c = d.client()
             try:
-                races = [c.create_race(track="hairpin", agents=[
-                    {"id": "a", "model": "dubins"}, {"id": "b", "model": "dubins"}]) for _ in range(2)]
+                agents = [{"id": "a", "model": "dubins"}, {"id": "b", "model": "dubins"}]
                 states = {"a": HAIRPIN_GRID[0], "b": HAIRPIN_GRID[1]}
+                local = c.create_race(track="hairpin", agents=agents)
+                c.plan(local, states)
+                self.assertEqual(children(d.proc.pid), [], "an ipm race started a worker")
+                races = [c.create_race(track="hairpin", agents=agents,
+                                       planner={"solver": "ipopt"}) for _ in range(2)]
                 for r in races:
                     c.plan(r, states)
                 workers = children(d.proc.pid)
@@ -276,6 +282,7 @@ class WorkerRestartTest(unittest.TestCase):
                     else:
                         self.fail(f"race {r} does not plan after its worker died\n{d.describe()}")
                     self.assertEqual(len(ans["plans"]["a"]["states"]), 6)
+                self.assertEqual(c.plan(local, states)["solver"], "ipm")
                 m = re.search(r"(?m)^rapid_worker_restarts_total(?:\{[^}]*\})? (\d+)", c.metrics())
                 self.assertTrue(m and int(m.group(1)) >= 1, "rapid_worker_restarts_total")
                 self.assertEqual(c.health()["workers"], 2)
