@@ -26,7 +26,7 @@ void add_serve_command(CLI::App& app, int* code) {
   cmd->add_flag("--protect-reads", options->protect_reads,
                 "reads need the token too (races, logs, tracks, metrics, the stream); /healthz, "
                 "/api/v1/info and the dashboard's files stay open");
-  cmd->add_option("--workers", *workers, "solver worker processes (default: one per core)");
+  cmd->add_option("--workers", *workers, "concurrent solves, and worker processes for Ipopt races (default: one per core)");
   cmd->add_option("--web-root", options->web_root, "the dashboard's files (default web_static/)");
   cmd->add_option("--demo", *demo, "create the demo race when the state is empty (on|off)")
       ->check(CLI::IsMember({"on", "off"}));

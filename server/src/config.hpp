@@ -26,7 +26,8 @@ struct Limits {
   double state_margin_m = 5.0;  // how far outside the track's bounding box a state may be [m]
   double max_speed = 20.0;      // physical speed limit of a state [m/s]
   int queue_per_race = 8;       // plan requests waiting for one race (429 beyond)
-  int queue_per_worker = 64;    // requests waiting for one worker process (503 beyond)
+  // Plans waiting per solve slot, and requests waiting for one worker process (503 beyond).
+  int queue_per_worker = 64;
   int max_connections = 512;
   int request_timeout_ms = 10000;  // reading one request, and waiting for its worker
   int idle_timeout_ms = 60000;     // keep-alive connections with no request
@@ -57,7 +58,9 @@ struct ServerConfig {
   // /healthz, /api/v1/info, /api/v1/openapi.json and the dashboard's files stay open.
   bool protect_reads = false;
   std::string web_root;  // the dashboard's files; default: web_static next to the sources
-  int workers = 0;       // solver worker processes; 0: one per core
+  // Concurrent solves on the daemon's threads (solve slots), and the number of solver worker
+  // processes for Ipopt races; 0: one per core.
+  int workers = 0;
   bool demo = true;      // create the built-in demo race when the state is empty
   Limits limits;
 };

@@ -113,12 +113,12 @@ std::string Metrics::render(int worker_restarts, std::uint64_t plans_skipped) co
       "# TYPE rapid_connections gauge\nrapid_connections " +
       std::to_string(connections_.load()) + "\n";
   out +=
-      "# HELP rapid_worker_restarts_total Solver worker processes respawned.\n"
+      "# HELP rapid_worker_restarts_total Solver worker processes (Ipopt races) respawned.\n"
       "# TYPE rapid_worker_restarts_total counter\nrapid_worker_restarts_total " +
       std::to_string(worker_restarts) + "\n";
   out +=
-      "# HELP rapid_worker_skipped_plans_total Plans the workers skipped unsolved: the daemon had "
-      "answered them 503 (not started by deadline + margin).\n"
+      "# HELP rapid_worker_skipped_plans_total Plans given up on unsolved, answered 503 (not "
+      "started by deadline + margin), by the daemon's solve threads or an Ipopt worker.\n"
       "# TYPE rapid_worker_skipped_plans_total counter\nrapid_worker_skipped_plans_total " +
       std::to_string(plans_skipped) + "\n";
   return out;
