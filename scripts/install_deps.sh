@@ -22,6 +22,9 @@ PACKAGES=(
 TEST_PACKAGES=(
   # The integration tests install the Python client into a venv (pip, no index needed).
   python3-venv python3-wheel python3-setuptools
+  # systemd-analyze, for deploy_unit's `systemd-analyze verify deploy/rapid.service` (a
+  # debootstrap minbase has no systemd; verify needs no running systemd).
+  systemd
   # The dashboard's browser tests: Debian's chromium and Node.js (18 on Debian 12).
   chromium nodejs
 )

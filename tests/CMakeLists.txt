@@ -91,6 +91,12 @@ set_tests_properties(integration PROPERTIES
                      ENVIRONMENT "RAPID_BIN=$<TARGET_FILE:rapid>;RAPID_PY_VENV=${CMAKE_BINARY_DIR}/py-venv"
                      TIMEOUT 900)
 
+# The systemd unit (deploy/rapid.service): systemd-analyze verify on it, with the build's binary
+# for the install path, and its command line with deploy/rapid.json starts the daemon.
+add_test(NAME deploy_unit COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/check_unit.py
+                                  $<TARGET_FILE:rapid>)
+set_tests_properties(deploy_unit PROPERTIES TIMEOUT 300)
+
 # Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
 # installs chromium and Node.js with apt and playwright-core with npm ci when missing).
 add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
