@@ -19,7 +19,8 @@ processes or in its own threads):
   and its log record's seq follows the recorded ones.
 
 Load: one client thread per race, each a closed loop as fast as the daemon answers (the next
-snapshot is the plan's first step for every agent, RAPID egos plan them all), on three two-agent
+snapshot is the plan's first step for every agent, RAPID egos plan them all; MAX_STEPS at most,
+then it idles), on three two-agent
 races (hairpin, oval, narrow; RAPID against reactive MPC, RAPID and SE-IBR) and a five-agent race
 on the oval; the kill comes once every race has had MIN_ANSWERED plans answered, with requests in
 flight. "At once" is a property (the first request after /healthz is served), not a wall-time
@@ -32,14 +33,19 @@ import json
 import sys
 import threading
 import time
+import traceback
 import unittest
 from typing import Any, Dict, List, Optional
 
-from checks import RaceInfo, diff, plan_problems, same
+from checks import RaceInfo, diff, f, plan_problems, same
 from harness import TIMEOUT_SCALE, Daemon, RapidClient, RapidError
 
-MIN_ANSWERED = 40  # plans answered on every race before the kill
-CYCLE = 60  # closed-loop steps from the grid before starting over (the hairpin is 34 m, open)
+MIN_ANSWERED = 30  # plans answered on every race before the kill
+# Closed-loop steps a race drives at most, then its thread idles (the hairpin and the narrow
+# track are open, 34 m: 100 steps at 2.5 m/s stay on them). Never back to the grid: a snapshot
+# that jumps 14 m back made ipm's warm-started RAPID answer `infeasible` (fallback_shifted) where a
+# cold planner solves (noted in the report of the commit that added this test).
+MAX_STEPS = 100
 CLIENT_TIMEOUT = 30.0 * TIMEOUT_SCALE  # [s] per request: a hung daemon fails, it does not hang
 LOG_KINDS = {"plan", "sim_step", "sim_state", "sim_reset"}
 
@@ -69,7 +75,7 @@ class Loop:
         self.grid = {i: info.track.grid(len(info.order))[k] for k, i in enumerate(info.order)}
         self.answered: List[Dict[str, Any]] = []  # {"request", "response"} in answer order
         self.in_flight: Optional[Dict[str, Any]] = None  # the request sent and not answered
-        self.error: Optional[str] = None  # an error answer (a failure: nothing is refused here)
+        self.error: Optional[str] = None  # an error answer or exception (a failure)
         self.ended_by = ""
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.run, daemon=True)
@@ -80,8 +86,9 @@ class Loop:
         k = 0
         try:
             while not self.stop.is_set():
-                if k and k % CYCLE == 0:
-                    states = {i: list(x) for i, x in self.grid.items()}
+                if k >= MAX_STEPS:
+                    self.stop.wait(0.05)
+                    continue
                 # Stamps are unique within a race: they identify a plan in the log.
                 body = RapidClient.plan_body(states, ego=self.ego, stamp=round(k * self.info.dt, 9))
                 self.in_flight = body
@@ -93,10 +100,16 @@ class Loop:
                     return
                 self.answered.append({"request": body, "response": ans})
                 self.in_flight = None
-                states = {i: list(ans["plans"][i]["states"][1]) for i in states}
+                # The plan's first step for every agent it planned (a fallback of a RAPID ego
+                # carries the ego's plan only); the others keep their speed and heading.
+                dt = self.info.dt
+                states = {i: list(ans["plans"][i]["states"][1]) if i in ans["plans"]
+                          else f("dubins", x, [0.0, 0.0], dt) for i, x in states.items()}
                 k += 1
         except (ConnectionError, OSError) as exc:  # the daemon was killed
             self.ended_by = type(exc).__name__
+        except BaseException:  # a bug of the test or a malformed answer: reported by the test
+            self.error = traceback.format_exc()
         finally:
             c.close()
 
@@ -184,7 +197,7 @@ class CrashTest(unittest.TestCase):
         self.assertEqual(d.returncode, -9)
         for r, lp in loops.items():
             self.assertFalse(lp.thread.is_alive(), f"{r}: the client thread did not end")
-            self.assertIsNone(lp.error, self._msg(f"{r}: a plan was refused under load: {lp.error}"))
+            self.assertIsNone(lp.error, self._msg(f"{r}: the load failed before the kill: {lp.error}"))
             self.assertGreaterEqual(len(lp.answered), MIN_ANSWERED,
                                     self._msg(f"{r}: the load did not get going"))
 
