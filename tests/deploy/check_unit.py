@@ -69,7 +69,7 @@ def exec_start(d: dict) -> list:
         return []
     argv = shlex.split(starts[0])
     if not argv or argv[0] != INSTALLED_BIN:
-        fail(f"ExecStart runs {argv[:1]}, want {INSTALLED_BIN} (the path docs/deploy.md installs to)")
+        fail(f"ExecStart runs {argv[:1]}, want {INSTALLED_BIN} (where docs/deploy.md installs it)")
         return []
     return argv
 

@@ -42,9 +42,10 @@ from harness import TIMEOUT_SCALE, Daemon, RapidClient, RapidError
 
 MIN_ANSWERED = 30  # plans answered on every race before the kill
 # Closed-loop steps a race drives at most, then its thread idles (the hairpin and the narrow
-# track are open, 34 m: 100 steps at 2.5 m/s stay on them). Never back to the grid: a snapshot
-# that jumps 14 m back made ipm's warm-started RAPID answer `infeasible` (fallback_shifted) where a
-# cold planner solves (noted in the report of the commit that added this test).
+# track are open, 34 m: 100 steps at 2.5 m/s stay on them). Never back to the grid: after a
+# snapshot that jumps 14 m back, ipm's warm-started RAPID planner answered `infeasible`
+# (fallback_shifted, the ego's plan only) where Ipopt, and ipm without a warm start, solve; not
+# what this test is about.
 MAX_STEPS = 100
 CLIENT_TIMEOUT = 30.0 * TIMEOUT_SCALE  # [s] per request: a hung daemon fails, it does not hang
 LOG_KINDS = {"plan", "sim_step", "sim_state", "sim_reset"}
@@ -189,17 +190,21 @@ class CrashTest(unittest.TestCase):
                 break
             time.sleep(0.01)
         in_flight_at_kill = sum(1 for lp in loops.values() if lp.in_flight is not None)
+        alive = d.alive()
         d.kill9()
         for lp in loops.values():
             lp.stop.set()
         for lp in loops.values():
             lp.thread.join(CLIENT_TIMEOUT + 10)
+        self.assertTrue(alive, self._msg(f"the daemon died under load, before the kill (exit "
+                                         f"{d.returncode})"))
         self.assertEqual(d.returncode, -9)
         for r, lp in loops.items():
             self.assertFalse(lp.thread.is_alive(), f"{r}: the client thread did not end")
-            self.assertIsNone(lp.error, self._msg(f"{r}: the load failed before the kill: {lp.error}"))
+            self.assertIsNone(lp.error, self._msg(f"{r}: the load failed: {lp.error}"))
             self.assertGreaterEqual(len(lp.answered), MIN_ANSWERED,
-                                    self._msg(f"{r}: the load did not get going"))
+                                    self._msg(f"{r}: the load did not get going (its thread "
+                                              f"ended by {lp.ended_by or 'nothing'})"))
 
         t0 = time.monotonic()
         d.start()
@@ -252,8 +257,9 @@ class CrashTest(unittest.TestCase):
                 for k, (rec, ans) in enumerate(zip(before, lp.answered)):
                     for key in ("stamp", "ego", "states"):
                         self.assertTrue(same(rec["request"].get(key), ans["request"][key]),
-                                        f"{r} answered plan #{k} (stamp {ans['request']['stamp']}): "
-                                        f"logged request.{key} differs: "
+                                        f"{r} answered plan #{k} (stamp "
+                                        f"{ans['request']['stamp']}): logged request.{key} "
+                                        f"differs: "
                                         + diff(rec["request"].get(key), ans["request"][key]))
                     self.assertTrue(same(rec["response"], ans["response"]),
                                     f"{r} answered plan #{k}: logged response differs: "
