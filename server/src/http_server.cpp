@@ -1,5 +1,8 @@
 #include "http_server.hpp"
 
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <spdlog/spdlog.h>
 
 #include <array>
@@ -311,40 +314,75 @@ struct HttpServer::Impl {
       }
       if (!full) metrics->connection_opened();
       if (full) {
-        const std::string body = error_body(
-            with_retry_after(api_error(503, "overloaded", "too many connections"), 1000));
-        const std::string reply =
-            "HTTP/1.1 503 Service Unavailable\r\nContent-Type: "
-            "application/json\r\nRetry-After: 1\r\nConnection: close\r\nContent-Length: " +
-            std::to_string(body.size()) + "\r\n\r\n" + body;
-        beast::error_code ignored;
-        socket.non_blocking(true, ignored);
-        asio::write(socket, asio::buffer(reply), ignored);
-        socket.close(ignored);
+        refuse(socket, "too many connections");
       } else {
-        const auto protocol = socket.local_endpoint().protocol();
-        const int fd = socket.release();
-        std::thread([this, protocol, fd] { serve(protocol, fd); }).detach();
+        beast::error_code ec;
+        const auto endpoint = socket.local_endpoint(ec);
+        if (ec) {
+          socket.close(ec);
+          closed_one();
+        } else {
+          const auto protocol = endpoint.protocol();
+          const int fd = socket.release();
+          try {
+            std::thread([this, protocol, fd] { serve(protocol, fd); }).detach();
+          } catch (const std::exception& e) {
+            // No thread for it (the process's thread limit): refused, not a crash.
+            spdlog::error("cannot serve a connection: {}", e.what());
+            refuse_fd(fd, "the daemon cannot take another connection now; retry later");
+            closed_one();
+          }
+        }
       }
       if (!stopping) accept_next();
     });
   }
 
-  void serve(tcp protocol, int fd) {
-    {
-      asio::io_context ioc;
-      beast::tcp_stream stream(ioc);
-      beast::error_code ec;
-      stream.socket().assign(protocol, fd, ec);
-      if (!ec) {
-        stream.socket().set_option(tcp::no_delay(true), ec);
-        serve_http(ioc, stream);
-      }
-    }
+  // 503 and close (non-blocking, plain system calls: a refusal never waits for a client and
+  // needs no descriptor of its own).
+  static void refuse_fd(int fd, const std::string& why) {
+    const std::string body = error_body(with_retry_after(api_error(503, "overloaded", why), 1000));
+    const std::string reply =
+        "HTTP/1.1 503 Service Unavailable\r\nContent-Type: "
+        "application/json\r\nRetry-After: 1\r\nConnection: close\r\nContent-Length: " +
+        std::to_string(body.size()) + "\r\n\r\n" + body;
+    [[maybe_unused]] const auto sent = ::send(fd, reply.data(), reply.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
+    ::close(fd);
+  }
+  static void refuse(tcp::socket& socket, const std::string& why) {
+    beast::error_code ignored;
+    const int fd = socket.release(ignored);
+    if (!ignored) refuse_fd(fd, why);
+  }
+
+  void closed_one() {
     metrics->connection_closed();
     std::lock_guard lock(mutex);
     --active;
     all_closed.notify_all();
+  }
+
+  void serve(tcp protocol, int fd) {
+    bool owned = false;  // by the stream, which closes it
+    try {
+      // The connection's own io_context needs descriptors of its own (epoll, eventfd, timerfd):
+      // out of them (RLIMIT_NOFILE), the connection is refused and the daemon goes on.
+      asio::io_context ioc;
+      beast::tcp_stream stream(ioc);
+      beast::error_code ec;
+      stream.socket().assign(protocol, fd, ec);
+      if (ec) {
+        ::close(fd);
+      } else {
+        owned = true;
+        stream.socket().set_option(tcp::no_delay(true), ec);
+        serve_http(ioc, stream);
+      }
+    } catch (const std::exception& e) {
+      spdlog::error("connection dropped: {}", e.what());
+      if (!owned) refuse_fd(fd, "the daemon is out of file descriptors; retry later");
+    }
+    closed_one();
   }
 
   HttpResponse body_too_large() const {
