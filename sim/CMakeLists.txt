@@ -16,5 +16,5 @@ add_library(rapid_sim
 )
 add_library(rapid::sim ALIAS rapid_sim)
 target_include_directories(rapid_sim PUBLIC include)
-target_link_libraries(rapid_sim PUBLIC rapid::solver rapid::sim_plant)
+target_link_libraries(rapid_sim PUBLIC rapid::solver rapid::sim_plant PRIVATE Threads::Threads)
 target_compile_options(rapid_sim PRIVATE -Wall -Wextra -Wno-unused-parameter)

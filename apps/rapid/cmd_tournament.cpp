@@ -16,12 +16,13 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include <nlohmann/json.hpp>
 #include "common.hpp"
 #include "rapid/io/race_log.hpp"
 #include "rapid/io/tournament_json.hpp"
 #include "rapid/sim/tournament.hpp"
-#include <nlohmann/json.hpp>
 
 namespace rapid::cli {
 
@@ -35,6 +36,7 @@ struct TournamentArgs {
   std::string model = "dubins";
   sim::TournamentOptions options;
   int jobs = 1;
+  bool processes = false;  // --processes: worker processes even when threads would do
   double vmax_leader = 0, vmax_middle = 0, vmax_follower = 0;  // 0: the protocol's default
   int laps = 1;
   std::optional<bool> closed;  // --closed / --open
@@ -105,10 +107,10 @@ struct Worker {
   std::string buffer, records, error;
 };
 
-// --jobs N: N worker processes, worker j runs races j, j + N, j + 2N, ... and hands its records
-// to this process, which merges them by race index. Processes, not threads: MUMPS (under Debian's
-// Ipopt 3.11) is not thread-safe. Races are independent and seeded from (seed, race), so the
-// records are the same as with one process.
+// --jobs N when a planner solves with Ipopt: N worker processes, worker j runs races j, j + N,
+// j + 2N, ... and hands its records to this process, which merges them by race index. Processes,
+// not threads: MUMPS (under Debian's Ipopt 3.11) is not thread-safe. Races are independent and
+// seeded from (seed, race), so the records are the same as with one process.
 solver::Result<std::vector<sim::RaceRecord>> run_in_workers(
     const std::shared_ptr<const solver::Track>& track, const sim::TournamentOptions& options,
     int jobs, const sim::TournamentProgress& progress) {
@@ -321,12 +323,14 @@ int run_single_race(const TournamentArgs& args, std::shared_ptr<const solver::Tr
   return code;
 }
 
-// Every race of the tournament `o`, in this process (jobs 1) or in worker processes.
+// Every race of the tournament `o`: in this process, on one thread (jobs 1) or on `jobs`
+// threads, or in `jobs` worker processes (sim::choose_parallelism decides).
 int run_all(const std::shared_ptr<const solver::Track>& shared, const sim::TournamentOptions& o,
-            int jobs, sim::TournamentResult* out) {
+            int jobs, sim::Parallelism how, sim::TournamentResult* out) {
   const char* cmd = "tournament";
-  if (jobs <= 1) {
-    auto run = sim::run_tournament(shared, o, progress_printer());
+  if (how != sim::Parallelism::processes) {
+    const int threads = how == sim::Parallelism::threads ? jobs : 1;
+    auto run = sim::run_tournament(shared, o, progress_printer(), threads);
     if (!run) return report(cmd, {run.error()});
     *out = std::move(run).value();
     return kExitOk;
@@ -429,15 +433,20 @@ int run_tournament_command(TournamentArgs args) {
     if (!sim) return report(cmd, {sim.error()});
   }
   const int jobs = std::min(args.jobs, o.starts);
+  // The same starts, opponents and seeds; only the ego's planner swapped.
+  sim::TournamentOptions b = o;
+  b.ego = baseline_kind;
+  std::vector<sim::TournamentOptions> runs = {o};
+  if (!args.baseline_ego.empty()) runs.push_back(b);
+  // Threads when no planner of either run solves with Ipopt, else worker processes.
+  const sim::Parallelism how = args.processes && jobs > 1 ? sim::Parallelism::processes
+                                                          : sim::choose_parallelism(runs, jobs);
   sim::TournamentResult result;
-  if (int bad = run_all(shared, o, jobs, &result); bad != kExitOk) return bad;
+  if (int bad = run_all(shared, o, jobs, how, &result); bad != kExitOk) return bad;
   std::optional<sim::TournamentResult> baseline;
   if (!args.baseline_ego.empty()) {
-    // The same starts, opponents and seeds; only the ego's planner swapped.
-    sim::TournamentOptions b = o;
-    b.ego = baseline_kind;
     baseline.emplace();
-    if (int bad = run_all(shared, b, jobs, &*baseline); bad != kExitOk) return bad;
+    if (int bad = run_all(shared, b, jobs, how, &*baseline); bad != kExitOk) return bad;
   }
   print_table(label, result);
   std::optional<Pairs> pairs;
@@ -457,6 +466,7 @@ int run_tournament_command(TournamentArgs args) {
     j.track_label = label;
     j.include_races = !args.no_races;
     j.jobs = jobs;
+    j.parallelism = how;
     std::string text = io::tournament_json(*shared, result, j);
     if (baseline) {
       // The baseline block has the tournament's own keys; "pairs" compares the two start by
@@ -498,8 +508,11 @@ void add_tournament_command(CLI::App& app, int* code) {
   t->add_option("--seed", o.seed, "Tournament seed; race k draws from (seed, k)")
       ->capture_default_str();
   t->add_option("--jobs", args->jobs,
-                "Races run in parallel, in worker processes (same result whatever the number)")
+                "Races run at once: on threads of this process, or in worker processes when a "
+                "planner solves with Ipopt (not thread-safe); same result whatever the number")
       ->capture_default_str();
+  t->add_flag("--processes", args->processes,
+              "With --jobs: worker processes even when threads would do (to compare the two)");
   t->add_option("--vmax-leader", args->vmax_leader,
                 "Speed bound of the agent starting in front [m/s] (default: 2.4 Dubins, 1.5 "
                 "quadrotor or 3 agents)");

@@ -1,9 +1,14 @@
 #include "rapid/sim/tournament.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <exception>
 #include <map>
+#include <mutex>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <utility>
 
 namespace rapid::sim {
@@ -368,15 +373,110 @@ Result<std::vector<RaceRecord>> run_races(std::shared_ptr<const Track> track,
   return out;
 }
 
+Result<std::vector<RaceRecord>> run_races_parallel(std::shared_ptr<const Track> track,
+                                                   TournamentOptions options,
+                                                   const std::vector<int>& races, int threads,
+                                                   const TournamentProgress& progress) {
+  if (!track) return make_error(ErrorCode::invalid_argument, "track is missing", "track");
+  if (threads < 1) {
+    return make_error(ErrorCode::invalid_argument, "threads must be >= 1", "threads");
+  }
+  options = resolved(std::move(options));
+  if (auto errors = validate(options); !errors.empty()) return errors.front();
+  if (threads > 1 && !runs_on_threads(options)) {
+    return make_error(ErrorCode::invalid_argument,
+                      std::string("solver ") + solver::to_string(options.planner.solver) +
+                          " is not thread-safe: run its races in processes, or on one thread",
+                      "solver");
+  }
+  threads = static_cast<int>(std::min<std::size_t>(threads, races.size()));
+  if (threads <= 1) return run_races(std::move(track), std::move(options), races, progress);
+
+  const int total = static_cast<int>(races.size());
+  std::vector<RaceRecord> out(races.size());
+  std::atomic<std::size_t> next{0};
+  std::atomic<bool> stop{false};
+  std::mutex mutex;  // guards done, the progress calls, failed and thrown
+  int done = 0;
+  std::optional<std::pair<std::size_t, Error>> failed;  // position in `races`, its Error
+  std::exception_ptr thrown;
+  auto work = [&] {
+    // Races are taken in the given order and none after a failure, so every race before a failed
+    // one was taken and runs to its end: the lowest failed position is run_races's Error.
+    while (!stop.load()) {
+      const std::size_t i = next.fetch_add(1);
+      if (i >= races.size()) return;
+      try {
+        RaceRecord record;
+        auto sim = race_simulator(track, options, races[i], &record);
+        if (!sim) {
+          stop = true;
+          std::lock_guard<std::mutex> lock(mutex);
+          if (!failed || i < failed->first) failed.emplace(i, sim.error());
+          return;
+        }
+        record_outcome(sim->run(), options.planner.dt, &record);
+        out[i] = std::move(record);
+        if (progress) {
+          std::lock_guard<std::mutex> lock(mutex);
+          progress(++done, total);
+        }
+      } catch (...) {  // rethrown in the caller's thread, as run_races would let it through
+        stop = true;
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!thrown) thrown = std::current_exception();
+        return;
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) {
+    try {
+      pool.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;  // no more threads: those started and this one share the races
+    }
+  }
+  work();
+  for (std::thread& t : pool) t.join();
+  if (thrown) std::rethrow_exception(thrown);
+  if (failed) return failed->second;
+  return out;
+}
+
 Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
                                         TournamentOptions options,
-                                        const TournamentProgress& progress) {
+                                        const TournamentProgress& progress, int threads) {
   options = resolved(std::move(options));
   std::vector<int> all(std::max(options.starts, 0));
   for (int k = 0; k < static_cast<int>(all.size()); ++k) all[k] = k;
-  auto races = run_races(std::move(track), options, all, progress);
+  auto races = run_races_parallel(std::move(track), options, all, threads, progress);
   if (!races) return races.error();
   return summarize_tournament(options, std::move(races).value());
+}
+
+bool runs_on_threads(const TournamentOptions& options) {
+  // race_simulator hands every agent the same planner options: resolved(options).planner.
+  return thread_safe(resolved(options).planner.solver);
+}
+
+const char* to_string(Parallelism p) {
+  switch (p) {
+    case Parallelism::none:
+      return "none";
+    case Parallelism::threads:
+      return "threads";
+    case Parallelism::processes:
+      return "processes";
+  }
+  return "unknown";
+}
+
+Parallelism choose_parallelism(const std::vector<TournamentOptions>& runs, int jobs) {
+  if (jobs <= 1) return Parallelism::none;
+  const bool threads = std::all_of(runs.begin(), runs.end(),
+                                   [](const TournamentOptions& o) { return runs_on_threads(o); });
+  return threads ? Parallelism::threads : Parallelism::processes;
 }
 
 }  // namespace rapid::sim

@@ -191,6 +191,113 @@ TEST_CASE("determinism: same seed, same races; any subset of races gives the sam
   CHECK_FALSE(rapid::io::parse_race_records("[{\"race\": 1}]").ok());
 }
 
+namespace {
+// The tournament's JSON without what may differ between runs: solve times and the machine block.
+json records_json(const Track& track, const TournamentResult& t) {
+  rapid::io::TournamentJsonOptions j;
+  j.include_machine = false;
+  json d = json::parse(rapid::io::tournament_json(track, t, j));
+  d.erase("solve_ms");
+  for (json& r : d["races"]) r.erase("solve_ms");
+  return d;
+}
+}  // namespace
+
+TEST_CASE("threads: races on 3 threads give the records of one thread, merged by race index") {
+  // Whole races (no max_steps), so agents finish and overtake; no safety margin, so they collide
+  // (events with their culprits); SE-IBR's rounds of best responses and three-agent races.
+  struct Case {
+    const char* track;
+    PlannerKind ego, opponent;
+    int agents;
+  };
+  for (const Case& c : {Case{"hairpin", PlannerKind::rapid, PlannerKind::seibr, 2},
+                        Case{"narrow", PlannerKind::rapid, PlannerKind::reactive, 3}}) {
+    CAPTURE(c.track);
+    const auto track = track_named(c.track);
+    TournamentOptions o = short_options(c.ego, c.opponent, 6);
+    o.agents = c.agents;
+    o.max_steps.reset();
+    o.planner.safety_margin = 0;
+    REQUIRE(runs_on_threads(o));
+    auto one = run_tournament(track, o, {}, 1);
+    std::vector<int> seen;
+    auto three = run_tournament(
+        track, o, [&](int done, int total) { seen.push_back(done * 100 + total); }, 3);
+    REQUIRE((one.ok() && three.ok()));
+    REQUIRE(three->races.size() == 6);
+    for (int k = 0; k < 6; ++k) {
+      CAPTURE(k);
+      CHECK(three->races[k].race == k);
+      check_same_records(three->races[k], one->races[k]);
+    }
+    CHECK(records_json(*track, *three) == records_json(*track, *one));
+    // Progress calls one at a time, done counting up to the total.
+    CHECK(seen == std::vector<int>{106, 206, 306, 406, 506, 606});
+    // What the comparison covers: races run to a finish, collisions with and without a culprit.
+    int finished = 0, blamed = 0;
+    for (const RaceRecord& r : one->races) {
+      finished += r.winner.has_value();
+      for (const RaceCollision& e : r.collisions) blamed += e.caused_by.has_value();
+    }
+    CHECK(finished == 6);
+    CHECK(blamed > 0);
+    CHECK(one->shared_collisions > 0);
+  }
+
+  // Records in the order given, as run_races.
+  const auto track = track_named("hairpin");
+  const TournamentOptions o = short_options(PlannerKind::rapid, PlannerKind::reactive, 6);
+  auto alone = run_races(track, o, {5, 0, 3, 2});
+  auto threaded = run_races_parallel(track, o, {5, 0, 3, 2}, 2);
+  REQUIRE((alone.ok() && threaded.ok()));
+  REQUIRE(threaded->size() == 4);
+  for (std::size_t i = 0; i < 4; ++i) check_same_records((*threaded)[i], (*alone)[i]);
+
+  // Ipopt planners are not run on threads; bad thread counts are field errors.
+  TournamentOptions ipopt = o;
+  ipopt.planner.solver = SolverKind::ipopt;
+  auto refused = run_races_parallel(track, ipopt, {0, 1}, 2);
+  REQUIRE_FALSE(refused.ok());
+  CHECK(refused.error().field == "solver");
+  auto zero = run_races_parallel(track, o, {0, 1}, 0);
+  REQUIRE_FALSE(zero.ok());
+  CHECK(zero.error().field == "threads");
+  // A failing race stops the run with its Error, on threads as on one.
+  TournamentOptions narrow_starts = o;
+  narrow_starts.sampling.lateral_margin = 0.9;  // nothing of the 1 m half-width is left
+  narrow_starts.sampling.max_draws = 5;
+  auto failed = run_races_parallel(track, narrow_starts, {0, 1, 2}, 2);
+  REQUIRE_FALSE(failed.ok());
+  CHECK(failed.error().field == "track");
+}
+
+TEST_CASE("parallelism: threads unless a planner of any run solves with Ipopt") {
+  TournamentOptions ipm = short_options(PlannerKind::rapid, PlannerKind::seibr, 4);
+  REQUIRE(ipm.planner.solver == SolverKind::ipm);  // the default
+  TournamentOptions ipopt = ipm;
+  ipopt.planner.solver = SolverKind::ipopt;
+  CHECK(runs_on_threads(ipm));
+  CHECK_FALSE(runs_on_threads(ipopt));
+  CHECK(thread_safe(SolverKind::ipm));
+  CHECK_FALSE(thread_safe(SolverKind::ipopt));
+
+  CHECK(choose_parallelism({ipm}, 1) == Parallelism::none);
+  CHECK(choose_parallelism({ipopt}, 1) == Parallelism::none);
+  CHECK(choose_parallelism({ipm}, 2) == Parallelism::threads);
+  CHECK(choose_parallelism({ipopt}, 2) == Parallelism::processes);
+  // --baseline-ego: one choice for both runs.
+  TournamentOptions baseline = ipm;
+  baseline.ego = PlannerKind::reactive;
+  CHECK(choose_parallelism({ipm, baseline}, 3) == Parallelism::threads);
+  TournamentOptions baseline_ipopt = ipopt;
+  baseline_ipopt.ego = PlannerKind::reactive;
+  CHECK(choose_parallelism({ipm, baseline_ipopt}, 3) == Parallelism::processes);
+  CHECK(std::string(to_string(Parallelism::threads)) == "threads");
+  CHECK(std::string(to_string(Parallelism::processes)) == "processes");
+  CHECK(std::string(to_string(Parallelism::none)) == "none");
+}
+
 TEST_CASE("blame: the agent closing in faster caused the collision; equal closing is shared") {
   const double dt = 0.1;
   // a drives into b, which stands still.
@@ -385,8 +492,9 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   CHECK(err.find("race 4/4") != std::string::npos);  // not a TTY: plain progress lines
   REQUIRE(run_cli(base + j2.string() + " --jobs 2", &out, &err) == 0);
   json a = json::parse(slurp(j1)), b = json::parse(slurp(j2));
-  fs::remove(j1);
-  fs::remove(j2);
+  CHECK(a["machine"]["parallelism"] == "none");
+  CHECK(b["machine"]["parallelism"] == "threads");  // ipm, the default solver
+  CHECK(b["machine"]["jobs"] == 2);
   for (json* d : {&a, &b}) {
     d->erase("solve_ms");
     d->erase("machine");
@@ -395,6 +503,24 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   CHECK(a == b);
   CHECK(a["starts"] == 4);
   CHECK(a["ego_wins"].is_number_integer());
+
+  // With Ipopt, --jobs runs worker processes, and their merged records are one process's.
+  const std::string ipopt =
+      "tournament --track hairpin --ego rapid --opponent reactive --starts 3 --seed 7 "
+      "--max-steps 8 --solver ipopt --json ";
+  REQUIRE(run_cli(ipopt + j1.string(), &out, &err) == 0);
+  REQUIRE(run_cli(ipopt + j2.string() + " --jobs 2", &out, &err) == 0);
+  json c = json::parse(slurp(j1)), d = json::parse(slurp(j2));
+  fs::remove(j1);
+  fs::remove(j2);
+  CHECK(d["machine"]["parallelism"] == "processes");
+  CHECK(c["options"]["solver"] == "ipopt");
+  for (json* x : {&c, &d}) {
+    x->erase("solve_ms");
+    x->erase("machine");
+    for (json& r : (*x)["races"]) r.erase("solve_ms");
+  }
+  CHECK(c == d);
 
   CHECK(run_cli("tournament --ego bogus --starts 1", &out, &err) == 2);
   CHECK(err.find("--ego") != std::string::npos);

@@ -200,6 +200,7 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
   if (options.include_machine) {
     out["machine"] = {{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
                       {"jobs", options.jobs},
+                      {"parallelism", sim::to_string(options.parallelism)},
 #ifdef NDEBUG
                       {"build", "release"}
 #else

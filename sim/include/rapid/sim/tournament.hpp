@@ -6,10 +6,12 @@
 //
 // Race k (0-based) is reproducible on its own: its random starts come from a std::mt19937_64
 // seeded with race_seed(seed, k), and nothing is shared between races, so any subset of races
-// (run_races) gives the same records as the whole tournament: the CLI's --jobs runs subsets in
-// worker processes and merges them with summarize_tournament. Not threads: Debian's Ipopt 3.11
-// calls MUMPS without a lock and MUMPS is not thread-safe (two races in two threads abort in
-// DMUMPS_LOAD_INIT), so this file runs races one after another.
+// (run_races) gives the same records as the whole tournament, and so do races run on several
+// threads at once (run_races_parallel) when every planner's solver is thread-safe (ipm, the
+// default). Debian's Ipopt 3.11 calls MUMPS without a lock and MUMPS is not thread-safe (two
+// races in two threads abort in DMUMPS_LOAD_INIT): with --solver ipopt the CLI's --jobs runs
+// subsets in worker processes instead and merges them with summarize_tournament
+// (choose_parallelism decides).
 // Races use iteration caps only (deadline_ms is forced to 0): the result does not depend on the
 // machine's load either.
 //
@@ -176,10 +178,41 @@ solver::Result<std::vector<RaceRecord>> run_races(std::shared_ptr<const solver::
                                                   const std::vector<int>& races,
                                                   const TournamentProgress& progress = {});
 
-// Races 0 .. starts - 1 and their totals.
+// run_races on `threads` threads of this process (the caller's among them): each thread takes
+// the next race not yet taken; records come back in the order given, the same as run_races's
+// (races share nothing, and each is seeded from (seed, race)), solve times aside. `progress` is
+// called under a lock (one call at a time, `done` increasing), from whichever thread finished
+// the race. The Error returned is run_races's: the one of the first race in the given order that
+// fails (races are taken in that order, and none is taken after a failure). threads > 1 needs
+// runs_on_threads(options), else an invalid_argument Error (field "solver"); threads < 1 is an
+// invalid_argument Error (field "threads"). threads == 1 is run_races.
+solver::Result<std::vector<RaceRecord>> run_races_parallel(
+    std::shared_ptr<const solver::Track> track, TournamentOptions options,
+    const std::vector<int>& races, int threads, const TournamentProgress& progress = {});
+
+// Races 0 .. starts - 1 and their totals, on `threads` threads (run_races_parallel).
 solver::Result<TournamentResult> run_tournament(std::shared_ptr<const solver::Track> track,
                                                 TournamentOptions options,
-                                                const TournamentProgress& progress = {});
+                                                const TournamentProgress& progress = {},
+                                                int threads = 1);
+
+// Whether every planner the tournament makes may solve on a thread of its own:
+// solver::thread_safe of the solver of every planner options its races use. Every agent, the
+// ego and the opponents, plans with resolved(options).planner (SE-IBR's rounds and RAPID's
+// certificates go through the same option), so today that is one solver to check.
+bool runs_on_threads(const TournamentOptions& options);
+
+// How `rapid tournament --jobs` runs its races.
+enum class Parallelism {
+  none,       // jobs 1: one race after another in this process
+  threads,    // jobs threads of this process (run_races_parallel)
+  processes,  // jobs worker processes, each its share of the races (run_races), merged by index
+};
+const char* to_string(Parallelism p);  // "none", "threads", "processes"
+
+// The choice for every run of one command (the tournament, and the --baseline-ego run: one
+// choice for both): none for jobs <= 1, threads when every run runs_on_threads, else processes.
+Parallelism choose_parallelism(const std::vector<TournamentOptions>& runs, int jobs);
 
 // Options as run: v_max_by_position filled in with default_speeds when empty, deadline_ms 0.
 TournamentOptions resolved(TournamentOptions options);

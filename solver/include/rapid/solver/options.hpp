@@ -18,6 +18,13 @@ inline constexpr SolverKind kSolverKinds[] = {SolverKind::ipopt, SolverKind::ipm
 const char* to_string(SolverKind kind);
 bool parse_solver_kind(const std::string& text, SolverKind* out);
 std::string solver_kind_names();  // "ipopt, ipm": for messages and help texts
+// Whether planners solving with `kind` may run on several threads of one process at once. ipm:
+// yes (no global or static mutable state; tests/unit/test_planner_threads.cpp, also under
+// ThreadSanitizer). Ipopt: no, Debian's Ipopt 3.11 calls MUMPS without a lock and MUMPS is not
+// thread-safe (two planners solving at once aborted in DMUMPS_LOAD_INIT): use processes.
+constexpr bool thread_safe(SolverKind kind) {
+  return kind == SolverKind::ipm;
+}
 
 struct PlannerOptions {
   int horizon = 5;     // T, steps per plan (the paper: 5)

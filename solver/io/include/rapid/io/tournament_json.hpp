@@ -16,8 +16,10 @@ struct TournamentJsonOptions {
   std::string track_label;      // how the user named the track (built-in name or file path)
   bool include_races = true;    // the per-race "races" array
   bool include_machine = true;  // nproc / compiler / build (facts of this run, not of the result)
-  int jobs = 1;                 // worker processes used (machine.jobs)
-  int indent = 2;               // -1: one line
+  int jobs = 1;                 // races run at once (machine.jobs)
+  // How they ran (machine.parallelism: "none", "threads", "processes"; choose_parallelism).
+  sim::Parallelism parallelism = sim::Parallelism::none;
+  int indent = 2;  // -1: one line
 };
 
 std::string tournament_json(const solver::Track& track, const sim::TournamentResult& result,
