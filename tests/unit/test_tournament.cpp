@@ -1,5 +1,6 @@
-// Tournaments (sim/tournament.hpp): start sampling, determinism, race subsets, the blame rule,
-// the JSON mapping and the CLI. Short races (few starts, small max_steps) keep the file fast.
+// Tournaments (sim/tournament.hpp): start sampling, determinism, race subsets, races on threads
+// and the choice of threads or processes, the blame rule, the JSON mapping and the CLI. Short
+// races (few starts, small max_steps, or a handful of whole ones with ipm) keep the file fast.
 #include "rapid/sim/tournament.hpp"
 
 #include <doctest/doctest.h>
