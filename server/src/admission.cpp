@@ -66,38 +66,39 @@ Admission::Slot::~Slot() {
 
 Admission::Slot Admission::acquire(bool plan, std::optional<Clock::time_point> start_by) {
   std::unique_lock lock(mutex_);
-  const std::uint64_t ticket = next_ticket_++;
-  waiting_.push_back(ticket);
-  auto mine = [&] { return busy_ < slots_ && waiting_.front() == ticket; };
-  bool got;
-  if (start_by) {
-    got = freed_.wait_until(lock, *start_by, mine);
-  } else {
-    freed_.wait(lock, mine);
-    got = true;
+  if (busy_ < slots_ && waiting_.empty()) {
+    ++busy_;
+    return Slot(this, Clock::now(), plan);
   }
-  waiting_.erase(std::find(waiting_.begin(), waiting_.end(), ticket));
-  if (!got) {
-    lock.unlock();
-    freed_.notify_all();  // the next in line may be able to go now
+  Waiter me;
+  waiting_.push_back(&me);
+  const auto granted = [&] { return me.granted; };
+  if (start_by) {
+    me.cv.wait_until(lock, *start_by, granted);
+  } else {
+    me.cv.wait(lock, granted);
+  }
+  if (!me.granted) {  // not started by start_by: leaves the line
+    waiting_.erase(std::find(waiting_.begin(), waiting_.end(), &me));
     return Slot();
   }
-  ++busy_;
-  lock.unlock();
-  freed_.notify_all();  // another slot may be free for the next in line
-  return Slot(this, Clock::now(), plan);
+  return Slot(this, Clock::now(), plan);  // the releaser handed its slot over (busy_ unchanged)
 }
 
 void Admission::release(Clock::time_point start, bool plan) {
-  {
-    std::lock_guard lock(mutex_);
-    --busy_;
-    if (plan) {
-      const double ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-      plan_ms_ = plan_ms_ == 0 ? ms : 0.9 * plan_ms_ + 0.1 * ms;
-    }
+  std::lock_guard lock(mutex_);
+  if (plan) {
+    const double ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+    plan_ms_ = plan_ms_ == 0 ? ms : 0.9 * plan_ms_ + 0.1 * ms;
   }
-  freed_.notify_all();
+  if (waiting_.empty()) {
+    --busy_;
+    return;
+  }
+  Waiter* next = waiting_.front();
+  waiting_.pop_front();
+  next->granted = true;
+  next->cv.notify_one();
 }
 
 }  // namespace rapid::server

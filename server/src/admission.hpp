@@ -103,15 +103,20 @@ class Admission {
   void release(Clock::time_point start, bool plan);
   void leave();
 
+  // One waiting request: released by its own condition variable (one wake-up per hand-over,
+  // not every waiter's at every release).
+  struct Waiter {
+    std::condition_variable cv;
+    bool granted = false;
+  };
+
   const int slots_;
   const int queue_limit_;
   mutable std::mutex mutex_;
-  std::condition_variable freed_;
-  int busy_ = 0;                       // slots held
-  int in_system_ = 0;                  // places held
-  std::deque<std::uint64_t> waiting_;  // tickets waiting for a slot, oldest first
-  std::uint64_t next_ticket_ = 0;
-  double plan_ms_ = 0;  // moving average of a plan's time in its slot
+  int busy_ = 0;                 // slots held (a slot handed over stays counted)
+  int in_system_ = 0;            // places held
+  std::deque<Waiter*> waiting_;  // oldest first
+  double plan_ms_ = 0;           // moving average of a plan's time in its slot
 };
 
 }  // namespace rapid::server

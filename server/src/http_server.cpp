@@ -281,6 +281,7 @@ struct HttpServer::Impl {
   Metrics* metrics;
   asio::io_context accept_ioc;
   tcp::acceptor acceptor{accept_ioc};
+  asio::steady_timer accept_pause{accept_ioc};
   std::atomic<bool> stopping{false};
   std::atomic<std::uint64_t> next_request{1};
   std::mutex mutex;
@@ -303,7 +304,17 @@ struct HttpServer::Impl {
   void accept_next() {
     acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
       if (ec) {
-        if (!stopping) accept_next();
+        if (stopping) return;
+        if (ec == asio::error::no_descriptors) {
+          // Out of descriptors (RLIMIT_NOFILE): the pending connections wait in the backlog
+          // until some close, instead of this thread spinning on accept().
+          accept_pause.expires_after(std::chrono::milliseconds(20));
+          accept_pause.async_wait([this](beast::error_code) {
+            if (!stopping) accept_next();
+          });
+        } else {
+          accept_next();
+        }
         return;
       }
       bool full;
@@ -346,7 +357,8 @@ struct HttpServer::Impl {
         "HTTP/1.1 503 Service Unavailable\r\nContent-Type: "
         "application/json\r\nRetry-After: 1\r\nConnection: close\r\nContent-Length: " +
         std::to_string(body.size()) + "\r\n\r\n" + body;
-    [[maybe_unused]] const auto sent = ::send(fd, reply.data(), reply.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
+    [[maybe_unused]] const auto sent =
+        ::send(fd, reply.data(), reply.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
     ::close(fd);
   }
   static void refuse(tcp::socket& socket, const std::string& why) {

@@ -235,16 +235,16 @@ Expected<bool> Registry::open_host(Race& race) {
     const auto it = tracks_.find(race.def.track);
     if (it == tracks_.end()) return api_error(500, "internal", "track vanished");
     track = it->second.track;
-    if (race.def.options.solver == solver::SolverKind::ipopt) track_json = it->second.worker_json;
+    if (!solver::thread_safe(race.def.options.solver)) track_json = it->second.worker_json;
   }
   Race* r = &race;
-  if (race.def.options.solver != solver::SolverKind::ipopt) {
+  if (solver::thread_safe(race.def.options.solver)) {
     race.host = std::make_unique<LocalRace>(
         race.def, std::move(track), admission_.get(), config_.limits.deadline_margin_ms,
         [this, r](SimEvent&& e) { on_sim_event(*r, std::move(e)); }, &skipped_);
     return true;
   }
-  // MUMPS is not thread-safe: the race goes to the worker process with the fewest races.
+  // Not thread-safe (Ipopt's MUMPS): the race goes to the worker process with the fewest races.
   WorkerPool* workers = pool();
   std::vector<int> load(static_cast<std::size_t>(workers->size()), 0);
   {

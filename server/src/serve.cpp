@@ -2,8 +2,10 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -60,6 +62,26 @@ Json demo_race() {
   return Json::parse(R"({"track": "hairpin",
     "agents": [{"id": "rapid", "model": "dubins", "v_max": 2.4, "planner": "rapid"},
                {"id": "reactive", "model": "dubins", "v_max": 2.5, "planner": "reactive"}]})");
+}
+
+// A connection holds about four descriptors (its socket and its io_context's epoll, eventfd and
+// timerfd): raise the soft RLIMIT_NOFILE towards what max_connections needs (at most the hard
+// limit), and say so when even that is short (connections beyond it are refused 503).
+void ensure_descriptors(int max_connections) {
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0) return;
+  const rlim_t needed = static_cast<rlim_t>(4) * static_cast<rlim_t>(max_connections) + 64;
+  if (limit.rlim_cur >= needed) return;
+  rlimit raised = limit;
+  raised.rlim_cur = limit.rlim_max == RLIM_INFINITY ? needed : std::min(needed, limit.rlim_max);
+  if (raised.rlim_cur > limit.rlim_cur && setrlimit(RLIMIT_NOFILE, &raised) == 0) limit = raised;
+  if (limit.rlim_cur < needed) {
+    spdlog::warn(
+        "open files limited to {} (RLIMIT_NOFILE): about {} connections, not max_connections {}; "
+        "the rest are refused 503 (raise the limit: ulimit -n, LimitNOFILE=)",
+        static_cast<unsigned long long>(limit.rlim_cur),
+        static_cast<unsigned long long>((limit.rlim_cur - 64) / 4), max_connections);
+  }
 }
 
 }  // namespace
@@ -124,6 +146,7 @@ int serve(const ServeOptions& options) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   signal(SIGPIPE, SIG_IGN);
 
+  ensure_descriptors(config.limits.max_connections);
   Metrics metrics;
   auto registry = Registry::open(config, self_exe(), &metrics);
   if (!registry) {
