@@ -100,7 +100,13 @@ OcpSolution shift_solution(const OcpSolution& previous, const OcpProblem& next) 
   out.has_duals = previous.has_duals && previous.T == T;
   for (const auto& agent : next.agents) {
     const OcpSolution::AgentPart* prev = previous.T == T ? previous.find(agent.id) : nullptr;
-    if (prev == nullptr || prev->x.empty() || prev->x[0].size() != agent.x0.size()) {
+    // The previous plan put the agent at x[1] now: a snapshot far from it (a reset, a client
+    // that skipped steps) gets a cold guess: shifted, that plan was declared infeasible by ipm
+    // where a cold start solves (tests/unit/test_planner.cpp, "a snapshot far ...").
+    const bool jumped = prev != nullptr && prev->x.size() > 1 &&
+                        prev->x[1].size() == agent.x0.size() &&
+                        (agent.x0.head<2>() - prev->x[1].head<2>()).norm() > kWarmStartJumpM;
+    if (prev == nullptr || jumped || prev->x.empty() || prev->x[0].size() != agent.x0.size()) {
       out.agents.push_back(cold_guess(*next.track, agent, T, next.dt));
       continue;
     }

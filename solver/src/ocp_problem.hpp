@@ -154,6 +154,11 @@ Eigen::VectorXd track_following_control(const Track& track, const Dynamics& mode
 // The cold-start guess: T track-following controls towards v_max, rolled out.
 OcpSolution::AgentPart cold_guess(const Track& track, const OcpAgent& agent, int T, double dt);
 
+// How far from the previous plan's x[1] (where it put the agent now) a snapshot's position may
+// be for the shifted plan to be its warm start [m]. Closed loop, the two differ by the model
+// mismatch (centimetres at dt 0.1 s); 1 m is no prediction error, it is a reset or a gap.
+constexpr double kWarmStartJumpM = 1.0;
+
 // Shifts a previous solution one step onto the next problem's agents (new x0s): every stage moves
 // one step earlier, the last control is repeated, multipliers move with their rows.
 OcpSolution shift_solution(const OcpSolution& previous, const OcpProblem& next);

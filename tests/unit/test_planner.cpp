@@ -596,6 +596,30 @@ TEST_CASE("warm starts take fewer iterations; reset() makes the next solve cold"
   }
 }
 
+TEST_CASE("a snapshot far from where the last plan put an agent starts that agent cold") {
+  // A client that restarts its race from the grid (bench_load's episodes, a reset in the lab)
+  // after many warm steps: the shifted plan is metres away from the snapshot. With ipm that
+  // start was declared infeasible (and the cold-dual soft retry from the same primal start
+  // failed too: fallback_shifted); a fresh planner solves the same snapshot at once.
+  RaceSetup setup = setup_of("hairpin", 2);
+  const Track& track = *setup.track;
+  const std::vector<Eigen::VectorXd> grid = {car(track, 1.0, 0.35, 1.0),
+                                             car(track, -0.2, -0.35, 1.0)};
+  for (PlannerKind kind : kKinds) {
+    const std::string name = to_string(kind);
+    CAPTURE(name);
+    auto planners = planners_of(kind, setup);
+    const Loop loop = run_loop(planners, setup, grid, 60);
+    const double moved = (loop.final_states[0].head<2>() - grid[0].head<2>()).norm();
+    REQUIRE(moved > 5.0);  // far along the track: the warm start is no start for the grid
+    const PlanRequest back = request_of({grid.begin(), grid.end()}, 60 * setup.options.dt);
+    auto res = planners[0]->plan(back);
+    REQUIRE(res.ok());
+    CHECK(res->status == PlanStatus::solved);
+    CHECK_FALSE(res->fallback);
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // 5. Infeasible snapshots and budgets give flagged fallbacks
 
