@@ -16,49 +16,43 @@ ApiError first_error(const std::vector<solver::Error>& errors) {
   return from_solver(errors.front());
 }
 
-void read_planner_options(ObjectReader& r, const Limits& limits, solver::PlannerOptions* o) {
-  if (auto v = r.integer("horizon")) o->horizon = *v;
-  if (auto v = r.number("dt")) o->dt = *v;
-  if (auto v = r.number("d_min")) o->d_min = *v;
-  if (auto v = r.number("safety_margin")) o->safety_margin = *v;
-  if (auto v = r.number("alpha_active")) o->alpha_active = *v;
-  if (auto v = r.number("alpha_inactive")) o->alpha_inactive = *v;
-  if (auto v = r.number("active_threshold_m2")) o->active_threshold_m2 = *v;
-  if (auto v = r.boolean("attract_inside_margin")) o->attract_inside_margin = *v;
-  if (auto v = r.number("deadline_ms")) o->deadline_ms = *v;
-  if (auto v = r.string("solver")) {
-    if (!solver::parse_solver_kind(*v, &o->solver)) {
-      r.fail(api_error(422, "out_of_range",
-                       "unknown solver '" + *v + "' (known: " + solver::solver_kind_names() + ")",
-                       r.field("solver")));
+// Reading is rapid_io's (the one reader of planner options, also the tournament workers'); the
+// daemon adds its limits and the options' own validation.
+std::optional<ApiError> read_planner_options(const Json& planner, const Limits& limits,
+                                             solver::PlannerOptions* o) {
+  if (auto e = io::read_planner_options(planner, "planner", o)) {
+    switch (e->fault) {
+      case io::JsonFault::invalid_type:
+        return api_error(400, "invalid_type", e->message, e->field);
+      case io::JsonFault::unknown_field:
+        return api_error(400, "unknown_field", e->message, e->field);
+      case io::JsonFault::not_finite:
+        return api_error(400, "not_finite", e->message, e->field);
+      case io::JsonFault::out_of_range:
+        break;
     }
+    return api_error(422, "out_of_range", e->message, e->field);
   }
-  if (auto v = r.integer("max_iterations")) o->max_iterations = *v;
-  if (auto v = r.number("tolerance")) o->tolerance = *v;
-  if (auto v = r.boolean("warm_start")) o->warm_start = *v;
-  if (auto v = r.number("collision_prune_margin")) o->collision_prune_margin = *v;
-  if (auto v = r.integer("seibr_max_rounds")) o->seibr_max_rounds = *v;
-  if (auto v = r.number("seibr_tolerance")) o->seibr_tolerance = *v;
-  if (auto v = r.number("seibr_alpha_s")) o->seibr_alpha_s = *v;
-  if (auto v = r.number("seibr_neighbourhood")) o->seibr_neighbourhood = *v;
-  r.finish();
-  if (!r.ok()) return;
   if (o->horizon < 1 || o->horizon > limits.max_horizon) {
-    r.fail(api_error(422, "out_of_range",
+    return api_error(422, "out_of_range",
                      "horizon must be in [1, " + std::to_string(limits.max_horizon) + "]",
-                     r.field("horizon")));
-  } else if (o->dt < limits.min_dt || o->dt > limits.max_dt) {
-    r.fail(api_error(422, "out_of_range", "dt outside the daemon's limits [min_dt, max_dt]",
-                     r.field("dt")));
-  } else if (o->max_iterations > 10000) {
-    r.fail(api_error(422, "out_of_range", "max_iterations above 10000", r.field("max_iterations")));
-  } else if (auto errors = o->validate(); !errors.empty()) {
+                     "planner.horizon");
+  }
+  if (o->dt < limits.min_dt || o->dt > limits.max_dt) {
+    return api_error(422, "out_of_range", "dt outside the daemon's limits [min_dt, max_dt]",
+                     "planner.dt");
+  }
+  if (o->max_iterations > 10000) {
+    return api_error(422, "out_of_range", "max_iterations above 10000", "planner.max_iterations");
+  }
+  if (auto errors = o->validate(); !errors.empty()) {
     ApiError e = first_error(errors);
     e.status = 422;
     e.code = "out_of_range";
-    e.field = r.field(errors.front().field);
-    r.fail(e);
+    e.field = "planner." + errors.front().field;
+    return e;
   }
+  return std::nullopt;
 }
 
 }  // namespace
@@ -102,9 +96,7 @@ Expected<RaceDef> parse_race_def(const Json& body, const Limits& limits,
   def.track = *track_name;
 
   if (planner) {
-    ObjectReader r(*planner, "planner");
-    read_planner_options(r, limits, &def.options);
-    if (!r.ok()) return r.error();
+    if (auto e = read_planner_options(*planner, limits, &def.options)) return *e;
   }
   bool steps_given = false;
   if (sim) {

@@ -149,6 +149,16 @@ TEST_CASE("race definitions: every error names its field") {
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
                         "planner": {"horizon": 2.5}})"),
                400, "invalid_type", "planner.horizon");
+  // Read by rapid_io's one planner-options reader: its faults keep the API's codes.
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"bogus": 1}})"),
+               400, "unknown_field", "planner.bogus");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"warm_start": "yes"}})"),
+               400, "invalid_type", "planner.warm_start");
+  expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins"}],
+                        "planner": {"seibr_max_rounds": 1e12}})"),
+               422, "out_of_range", "planner.seibr_max_rounds");
   expect_error(race(R"({"track": "hairpin", "agents": [{"id": "a", "model": "dubins",
                         "initial_state": [0, 0, 1]}]})"),
                400, "wrong_size", "agents[0].initial_state");

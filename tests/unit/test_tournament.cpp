@@ -456,6 +456,119 @@ TEST_CASE("tournament JSON: the documented keys with their types") {
   CHECK(r["planners"][0] == "reactive");
 }
 
+TEST_CASE("tournament options JSON: every field round trips, bad fields are named") {
+  // Every field off its default (doubles with no short decimal form), so a field the writer or
+  // the reader drops shows.
+  TournamentOptions o;
+  o.ego = PlannerKind::seibr;
+  o.opponent = PlannerKind::rapid;
+  o.model = ModelKind::quadrotor;
+  o.agents = 3;
+  o.starts = 13;
+  o.seed = 18446744073709551557ULL;  // beyond int64
+  o.v_max_by_position = {1.0 / 3.0, 1.65, 2.0 / 7.0};
+  o.max_steps = 123;
+  PlannerOptions& p = o.planner;
+  p.horizon = 7;
+  p.dt = 0.1 + 1e-12;
+  p.d_min = 0.31;
+  p.safety_margin = 0.17;
+  p.alpha_active = 0.3;
+  p.alpha_inactive = 0.01;
+  p.active_threshold_m2 = 3.5;
+  p.attract_inside_margin = false;
+  p.deadline_ms = 12.5;
+  p.solver = SolverKind::ipopt;
+  p.max_iterations = 41;
+  p.tolerance = 3e-7;
+  p.warm_start = false;
+  p.collision_prune_margin = 0.7;
+  p.seibr_max_rounds = 5;
+  p.seibr_tolerance = 0.02;
+  p.seibr_alpha_s = 1.5;
+  p.seibr_neighbourhood = 2.5;
+  StartSampling& s = o.sampling;
+  s.leader_s_min = 0.25;
+  s.leader_s_max = std::nextafter(1.0, 2.0);
+  s.distance_min = 0.9;
+  s.distance_max = 1.6;
+  s.lateral_margin = 0.15;
+  s.speed = 0.7;
+  s.max_draws = 77;
+
+  // Through text, as the worker gets it.
+  auto back = rapid::io::parse_tournament_options(
+      json::parse(rapid::io::tournament_options_json(o).dump()));
+  REQUIRE(back.ok());
+  const TournamentOptions& b = *back;
+  CHECK(b.ego == o.ego);
+  CHECK(b.opponent == o.opponent);
+  CHECK(b.model == o.model);
+  CHECK(b.agents == o.agents);
+  CHECK(b.starts == o.starts);
+  CHECK(b.seed == o.seed);
+  CHECK(b.v_max_by_position == o.v_max_by_position);  // bitwise
+  CHECK(b.max_steps == o.max_steps);
+  const PlannerOptions& q = b.planner;
+  CHECK(q.horizon == p.horizon);
+  CHECK(q.dt == p.dt);
+  CHECK(q.d_min == p.d_min);
+  CHECK(q.safety_margin == p.safety_margin);
+  CHECK(q.alpha_active == p.alpha_active);
+  CHECK(q.alpha_inactive == p.alpha_inactive);
+  CHECK(q.active_threshold_m2 == p.active_threshold_m2);
+  CHECK(q.attract_inside_margin == p.attract_inside_margin);
+  CHECK(q.deadline_ms == p.deadline_ms);
+  CHECK(q.solver == p.solver);
+  CHECK(q.max_iterations == p.max_iterations);
+  CHECK(q.tolerance == p.tolerance);
+  CHECK(q.warm_start == p.warm_start);
+  CHECK(q.collision_prune_margin == p.collision_prune_margin);
+  CHECK(q.seibr_max_rounds == p.seibr_max_rounds);
+  CHECK(q.seibr_tolerance == p.seibr_tolerance);
+  CHECK(q.seibr_alpha_s == p.seibr_alpha_s);
+  CHECK(q.seibr_neighbourhood == p.seibr_neighbourhood);
+  CHECK(b.sampling.leader_s_min == s.leader_s_min);
+  CHECK(b.sampling.leader_s_max == s.leader_s_max);
+  CHECK(b.sampling.distance_min == s.distance_min);
+  CHECK(b.sampling.distance_max == s.distance_max);
+  CHECK(b.sampling.lateral_margin == s.lateral_margin);
+  CHECK(b.sampling.speed == s.speed);
+  CHECK(b.sampling.max_draws == s.max_draws);
+  // The writer writes every key the reader knows: nothing is left at a default by omission.
+  CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 18);
+
+  // Unset max_steps stays unset; an empty object is the defaults.
+  TournamentOptions d;
+  auto d2 = rapid::io::parse_tournament_options(rapid::io::tournament_options_json(d));
+  REQUIRE(d2.ok());
+  CHECK_FALSE(d2->max_steps.has_value());
+  CHECK(rapid::io::parse_tournament_options(json::object()).ok());
+
+  auto field_of = [](const char* text) {
+    auto r = rapid::io::parse_tournament_options(json::parse(text));
+    REQUIRE_FALSE(r.ok());
+    return r.error().field;
+  };
+  CHECK(field_of(R"({"planner": {"horizon": "five"}})") == "planner.horizon");
+  CHECK(field_of(R"({"planner": {"horizon": 2.5}})") == "planner.horizon");
+  CHECK(field_of(R"({"planner": {"solver": "mumps"}})") == "planner.solver");
+  CHECK(field_of(R"({"planner": {"bogus": 1}})") == "planner.bogus");
+  CHECK(field_of(R"({"planner": 5})") == "planner");
+  CHECK(field_of(R"({"sampling": {"speed": true}})") == "sampling.speed");
+  CHECK(field_of(R"({"sampling": {"max_draws": 1e12}})") == "sampling.max_draws");
+  CHECK(field_of(R"({"v_max_by_position": [1.5, "x"]})") == "v_max_by_position[1]");
+  CHECK(field_of(R"({"seed": -1})") == "seed");
+  CHECK(field_of(R"({"ego": "nobody"})") == "ego");
+  CHECK(field_of(R"({"model": "car"})") == "model");
+  CHECK(field_of(R"({"starts": "many"})") == "starts");
+  CHECK(field_of(R"({"bogus": 1})") == "bogus");
+  auto solver_error =
+      rapid::io::parse_tournament_options(json::parse(R"({"planner": {"solver": "mumps"}})"));
+  CHECK(solver_error.error().code == ErrorCode::out_of_range);
+  CHECK(solver_error.error().message.find("mumps") != std::string::npos);
+}
+
 namespace {
 std::string slurp(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

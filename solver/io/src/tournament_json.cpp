@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <thread>
+#include "json_read.hpp"
 #include "json_util.hpp"
 #include "rapid/io/options_json.hpp"
 
@@ -139,6 +140,69 @@ solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view
     return solver::make_error(solver::ErrorCode::parse_error,
                               std::string("race records: ") + e.what(), "races");
   }
+}
+
+json tournament_options_json(const sim::TournamentOptions& o) {
+  const sim::StartSampling& s = o.sampling;
+  return json{{"ego", solver::to_string(o.ego)},
+              {"opponent", solver::to_string(o.opponent)},
+              {"model", solver::to_string(o.model)},
+              {"agents", o.agents},
+              {"starts", o.starts},
+              {"seed", o.seed},
+              {"v_max_by_position", o.v_max_by_position},
+              {"planner", planner_options_json(o.planner)},
+              {"max_steps", optional_int(o.max_steps)},
+              {"sampling",
+               {{"leader_s_min", s.leader_s_min},
+                {"leader_s_max", s.leader_s_max},
+                {"distance_min", s.distance_min},
+                {"distance_max", s.distance_max},
+                {"lateral_margin", s.lateral_margin},
+                {"speed", s.speed},
+                {"max_draws", s.max_draws}}}};
+}
+
+solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
+  sim::TournamentOptions o;
+  detail::StrictObject r(j, "");
+  auto kind = [&](const char* key, auto parse, auto* out, const char* known) {
+    auto v = r.string(key);
+    if (v && !parse(*v, out)) {
+      r.fail(JsonFault::out_of_range,
+             "unknown " + std::string(key) + " '" + *v + "' (known: " + known + ")", key);
+    }
+  };
+  kind("ego", solver::parse_planner_kind, &o.ego, "rapid, reactive, seibr");
+  kind("opponent", solver::parse_planner_kind, &o.opponent, "rapid, reactive, seibr");
+  kind("model", solver::parse_model_kind, &o.model, "dubins, quadrotor");
+  if (auto v = r.integer("agents")) o.agents = *v;
+  if (auto v = r.integer("starts")) o.starts = *v;
+  if (auto v = r.unsigned64("seed")) o.seed = *v;
+  if (auto v = r.numbers("v_max_by_position")) o.v_max_by_position = std::move(*v);
+  if (const json* p = r.object("planner")) {
+    if (auto e = read_planner_options(*p, "planner", &o.planner)) {
+      r.fail(e->fault, e->message, e->field);
+    }
+  }
+  if (auto v = r.integer("max_steps")) o.max_steps = *v;
+  if (const json* p = r.object("sampling")) {
+    detail::StrictObject q(*p, "sampling");
+    sim::StartSampling& s = o.sampling;
+    const std::pair<const char*, double*> numbers[] = {
+        {"leader_s_min", &s.leader_s_min},     {"leader_s_max", &s.leader_s_max},
+        {"distance_min", &s.distance_min},     {"distance_max", &s.distance_max},
+        {"lateral_margin", &s.lateral_margin}, {"speed", &s.speed}};
+    for (const auto& [key, member] : numbers) {
+      if (auto v = q.number(key)) *member = *v;
+    }
+    if (auto v = q.integer("max_draws")) s.max_draws = *v;
+    q.finish();
+    if (q.error()) r.fail(q.error()->fault, q.error()->message, q.error()->field);
+  }
+  r.finish();
+  if (r.error()) return to_solver_error(*r.error());
+  return o;
 }
 
 std::string tournament_json(const solver::Track& track, const sim::TournamentResult& t,

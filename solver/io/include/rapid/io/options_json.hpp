@@ -1,7 +1,12 @@
 #pragma once
 // The planner options as JSON, field for field (names as in solver/options.hpp and the daemon's
 // "planner" object, docs/api.md): the one list that race logs, tournament results and the daemon's
-// race definitions all write, so no file records fewer options than the solver used.
+// race definitions all write, and the one reader of it (the daemon's race definitions and the
+// tournament options a `rapid worker` is sent), so no file records or reads fewer options than
+// the solver has. Both walk one field table (options_json.cpp).
+#include <optional>
+#include <string>
+
 #include <nlohmann/json.hpp>
 
 #include "rapid/solver/options.hpp"
@@ -9,5 +14,24 @@
 namespace rapid::io {
 
 nlohmann::json planner_options_json(const solver::PlannerOptions& options);
+
+// What a strict reader of ours found wrong, by kind: the daemon maps each kind to its API error
+// code (docs/api.md: invalid_type, unknown_field, not_finite 400; out_of_range 422).
+enum class JsonFault { invalid_type, unknown_field, not_finite, out_of_range };
+struct JsonError {
+  JsonFault fault = JsonFault::invalid_type;
+  std::string message;
+  std::string field;  // the full path, e.g. "planner.horizon"
+};
+// invalid_argument, or out_of_range for JsonFault::out_of_range; message and field kept.
+solver::Error to_solver_error(const JsonError& error);
+
+// Reads `object` (the options' JSON object; `path` prefixes field names, e.g. "planner") over
+// `options`: a key absent or null keeps its value. Strict: unknown keys, wrong types, non-finite
+// numbers, integers beyond int and unknown solver names are errors naming the field; the first
+// one is returned. Values are not range-checked here: the caller validates (PlannerOptions::
+// validate, the daemon's limits).
+std::optional<JsonError> read_planner_options(const nlohmann::json& object, const std::string& path,
+                                              solver::PlannerOptions* options);
 
 }  // namespace rapid::io

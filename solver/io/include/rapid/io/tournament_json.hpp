@@ -6,6 +6,8 @@
 #include <string_view>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "rapid/sim/tournament.hpp"
 
 namespace rapid::io {
@@ -30,5 +32,14 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
 // to the parent this way. Parse errors have code parse_error and name the field.
 std::string race_records_json(const std::vector<sim::RaceRecord>& records);
 solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text);
+
+// Tournament options as JSON, every field (the planner's by planner_options_json, under
+// "planner"; "max_steps" null when unset), and back: parse(json(o)) == o, doubles bitwise. The
+// worker processes of `rapid tournament --jobs` are sent their options this way. The reader is
+// strict (unknown keys, wrong types, unknown planner, model or solver names: an Error naming the
+// field, e.g. "planner.horizon", "sampling.speed", "v_max_by_position[1]"); a key absent or null
+// keeps its default. Values are not range-checked: sim::validate is (run_races calls it).
+nlohmann::json tournament_options_json(const sim::TournamentOptions& options);
+solver::Result<sim::TournamentOptions> parse_tournament_options(const nlohmann::json& j);
 
 }  // namespace rapid::io
