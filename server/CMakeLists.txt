@@ -21,6 +21,7 @@ add_library(rapid_server STATIC
   src/routes.cpp
   src/serve.cpp
   src/sim_json.cpp
+  src/tournament_workers.cpp
   src/worker.cpp
   src/worker_pool.cpp
   src/worker_protocol.cpp
@@ -30,8 +31,8 @@ add_library(rapid_server STATIC
 add_library(rapid::server ALIAS rapid_server)
 target_include_directories(rapid_server PUBLIC include PRIVATE src)
 target_link_libraries(rapid_server
-  PUBLIC rapid::solver
-  PRIVATE rapid::sim rapid::io rapid::store nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
+  PUBLIC rapid::solver rapid::sim
+  PRIVATE rapid::io rapid::store nlohmann_json::nlohmann_json spdlog::spdlog Boost::boost
           Threads::Threads)
 target_compile_definitions(rapid_server PRIVATE
   RAPID_VERSION="${PROJECT_VERSION}"

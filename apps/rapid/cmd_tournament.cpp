@@ -3,14 +3,10 @@
 // sim/tournament.hpp; this file maps flags to TournamentOptions, shows progress on stderr and
 // prints the table. With --race K it re-runs race K alone (the same starts) and can write its full
 // race JSON and SVG.
-#include <poll.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
-#include <csignal>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -22,6 +18,7 @@
 #include "common.hpp"
 #include "rapid/io/race_log.hpp"
 #include "rapid/io/tournament_json.hpp"
+#include "rapid/server/tournament_workers.hpp"
 #include "rapid/sim/tournament.hpp"
 
 namespace rapid::cli {
@@ -86,147 +83,6 @@ sim::TournamentProgress progress_printer() {
     }
     std::fflush(stderr);
   };
-}
-
-bool write_all(int fd, const std::string& text) {
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return false;
-    done += static_cast<std::size_t>(n);
-  }
-  return true;
-}
-
-// What a worker process reports on its pipe, one line each: "+" after every race, then
-// "R<records JSON>" (io::race_records_json) or "E<message>".
-struct Worker {
-  pid_t pid = -1;
-  int fd = -1;
-  std::string buffer, records, error;
-};
-
-// --jobs N when a planner solves with Ipopt: N worker processes, worker j runs races j, j + N,
-// j + 2N, ... and hands its records to this process, which merges them by race index. Processes,
-// not threads: MUMPS (under Debian's Ipopt 3.11) is not thread-safe. Races are independent and
-// seeded from (seed, race), so the records are the same as with one process.
-solver::Result<std::vector<sim::RaceRecord>> run_in_workers(
-    const std::shared_ptr<const solver::Track>& track, const sim::TournamentOptions& options,
-    int jobs, const sim::TournamentProgress& progress) {
-  std::fflush(stdout);
-  std::fflush(stderr);
-  std::vector<Worker> workers;
-  for (int j = 0; j < jobs; ++j) {
-    int fds[2];
-    if (::pipe(fds) != 0) {
-      return solver::make_error(solver::ErrorCode::io_error, "cannot create a pipe", "jobs");
-    }
-    const pid_t pid = ::fork();
-    if (pid < 0) {
-      ::close(fds[0]);
-      ::close(fds[1]);
-      return solver::make_error(solver::ErrorCode::io_error, "cannot start a worker", "jobs");
-    }
-    if (pid == 0) {
-      ::close(fds[0]);
-      for (const Worker& w : workers) ::close(w.fd);
-      std::vector<int> mine;
-      for (int k = j; k < options.starts; k += jobs) mine.push_back(k);
-      auto records =
-          sim::run_races(track, options, mine, [&](int, int) { write_all(fds[1], "+\n"); });
-      std::string message;
-      if (records) {
-        message = "R" + io::race_records_json(*records) + "\n";
-      } else {
-        message = "E" + records.error().message + "\n";
-      }
-      const bool written = write_all(fds[1], message);
-      ::close(fds[1]);
-      ::_exit(written && records ? 0 : 2);
-    }
-    ::close(fds[1]);
-    workers.push_back(Worker{pid, fds[0], {}, {}, {}});
-  }
-
-  int done = 0;
-  for (;;) {
-    std::vector<pollfd> polls;
-    std::vector<Worker*> owners;
-    for (Worker& w : workers) {
-      if (w.fd >= 0) {
-        polls.push_back(pollfd{w.fd, POLLIN, 0});
-        owners.push_back(&w);
-      }
-    }
-    if (polls.empty()) break;
-    if (::poll(polls.data(), polls.size(), -1) < 0) {
-      if (errno == EINTR) continue;
-      break;
-    }
-    for (std::size_t i = 0; i < polls.size(); ++i) {
-      if (polls[i].revents == 0) continue;
-      Worker& w = *owners[i];
-      char chunk[65536];
-      const ssize_t n = ::read(w.fd, chunk, sizeof chunk);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) {
-        ::close(w.fd);
-        w.fd = -1;
-        continue;
-      }
-      w.buffer.append(chunk, static_cast<std::size_t>(n));
-      std::size_t start = 0, end;
-      while ((end = w.buffer.find('\n', start)) != std::string::npos) {
-        const std::string line = w.buffer.substr(start, end - start);
-        start = end + 1;
-        if (line == "+") {
-          ++done;
-          if (progress) progress(done, options.starts);
-        } else if (!line.empty() && line[0] == 'R') {
-          w.records = line.substr(1);
-        } else if (!line.empty() && line[0] == 'E') {
-          w.error = line.substr(1);
-        }
-      }
-      w.buffer.erase(0, start);
-    }
-  }
-
-  std::vector<sim::RaceRecord> all;
-  std::string failure;
-  bool bad_input = false;
-  for (Worker& w : workers) {
-    int status = 0;
-    while (::waitpid(w.pid, &status, 0) < 0 && errno == EINTR) {
-    }
-    if (!w.error.empty()) {
-      bad_input = true;
-      if (failure.empty()) failure = w.error;
-      continue;
-    }
-    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || w.records.empty()) {
-      if (failure.empty()) {
-        failure = WIFSIGNALED(status)
-                      ? "a worker process died (signal " + std::to_string(WTERMSIG(status)) + ")"
-                      : "a worker process failed";
-      }
-      continue;
-    }
-    auto records = io::parse_race_records(w.records);
-    if (!records) {
-      if (failure.empty()) failure = records.error().message;
-      continue;
-    }
-    for (auto& r : *records) all.push_back(std::move(r));
-  }
-  if (!failure.empty()) {
-    return solver::make_error(
-        bad_input ? solver::ErrorCode::invalid_argument : solver::ErrorCode::io_error, failure,
-        bad_input ? "" : "jobs");
-  }
-  std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.race < b.race; });
-  return all;
 }
 
 std::string speeds_text(const std::vector<double>& v) {
@@ -335,7 +191,9 @@ int run_all(const std::shared_ptr<const solver::Track>& shared, const sim::Tourn
     *out = std::move(run).value();
     return kExitOk;
   }
-  auto races = run_in_workers(shared, sim::resolved(o), jobs, progress_printer());
+  // Processes, not threads: MUMPS (under Debian's Ipopt 3.11) is not thread-safe. The daemon's
+  // solver workers (`rapid worker`) run them.
+  auto races = server::run_races_in_workers(shared, o, jobs, progress_printer());
   if (!races) {
     if (races.error().code == solver::ErrorCode::io_error) {
       std::cerr << "rapid tournament: error: " << races.error().message << "\n";

@@ -19,6 +19,7 @@
 #include "registry.hpp"
 #include "routes.hpp"
 #include "worker.hpp"
+#include "worker_pool.hpp"
 
 #ifndef RAPID_WEB_ROOT
 #define RAPID_WEB_ROOT ""
@@ -47,14 +48,6 @@ bool split_listen(const std::string& listen, std::string* host, unsigned short* 
 
 bool is_loopback(const std::string& host) {
   return host == "localhost" || host.rfind("127.", 0) == 0 || host == "::1";
-}
-
-std::string self_exe() {
-  char buf[4096];
-  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
-  if (n <= 0) return {};
-  buf[n] = '\0';
-  return buf;
 }
 
 // The built-in demo: RAPID against reactive MPC on the hairpin, the paper's speeds.

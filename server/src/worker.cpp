@@ -9,6 +9,7 @@
 #include "clock.hpp"
 #include "race_engine.hpp"
 #include "rapid/io/track_files.hpp"
+#include "rapid/sim/tournament.hpp"
 #include "worker_protocol.hpp"
 
 namespace rapid::server {
@@ -43,6 +44,7 @@ class Worker {
     auto decoded = wire::decode_request(frame);
     wire::Reply reply;
     if (!decoded) {
+      reply.id = wire::request_id(frame);
       reply.error = decoded.error();
       return send(wire::encode(reply));
     }
@@ -120,6 +122,19 @@ class Worker {
   void answer(const wire::SimStateQuery& m, wire::Reply* reply) {
     RaceEngine* race = find(m.race, reply);
     if (race) reply->state = race->sim_state_json();
+  }
+
+  // Blocks the loop until the races are done: a tournament's worker holds no live races.
+  void answer(const wire::RunRaces& m, wire::Reply* reply) {
+    auto spec = io::parse_track_json(m.track_json);
+    if (!spec) return void(reply->error = from_solver(spec.error()));
+    auto track = solver::Track::build(std::move(*spec));
+    if (!track) return void(reply->error = from_solver(track.error()));
+    auto records = sim::run_races(
+        std::make_shared<const solver::Track>(std::move(*track)), m.options, m.races,
+        [&](int done, int) { send(wire::encode(wire::RaceDone{m.races[done - 1]})); });
+    if (!records) return void(reply->error = from_solver(records.error()));
+    reply->records = std::move(*records);
   }
 
   int poll_timeout_ms() const {

@@ -16,6 +16,14 @@ extern char** environ;
 
 namespace rapid::server {
 
+std::string self_exe() {
+  char buf[4096];
+  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+  if (n <= 0) return {};
+  buf[n] = '\0';
+  return buf;
+}
+
 struct WorkerPool::Pending {
   std::promise<Expected<wire::Reply>> promise;
   std::chrono::steady_clock::time_point sent;
@@ -40,11 +48,12 @@ struct WorkerPool::Worker {
 };
 
 WorkerPool::WorkerPool(int workers, std::string exe, int queue_limit, EventHandler on_event,
-                       RestartHandler on_restart)
+                       RestartHandler on_restart, RaceDoneHandler on_race_done)
     : exe_(std::move(exe)),
       queue_limit_(queue_limit),
       on_event_(std::move(on_event)),
-      on_restart_(std::move(on_restart)) {
+      on_restart_(std::move(on_restart)),
+      on_race_done_(std::move(on_race_done)) {
   for (int k = 0; k < workers; ++k) {
     auto w = std::make_unique<Worker>();
     w->index = k;
@@ -84,8 +93,21 @@ void WorkerPool::spawn(Worker& w) {
     return;
   }
   w.pid = pid;
+  if (stopping_) {
+    // shutdown() ran while this worker was spawned (a respawn): it would never close this
+    // channel. The child reads EOF and exits; the reader reaps it.
+    ::close(fds[0]);
+    w.alive = false;
+    return;
+  }
   w.fd = fds[0];
   w.alive = true;
+}
+
+int WorkerPool::pid(int worker) const {
+  Worker& w = *workers_[static_cast<std::size_t>(worker)];
+  std::lock_guard lock(w.spawn_mutex);
+  return w.alive ? static_cast<int>(w.pid) : -1;
 }
 
 int WorkerPool::in_flight(int worker) const {
@@ -185,6 +207,10 @@ void WorkerPool::reader(int index) {
         if (on_event_) on_event_(index, std::move(*event));
         continue;
       }
+      if (auto* done = std::get_if<wire::RaceDone>(&*message)) {
+        if (on_race_done_) on_race_done_(index, *done);
+        continue;
+      }
       auto& reply = std::get<wire::Reply>(*message);
       const std::uint64_t id = reply.id;
       std::shared_ptr<Pending> p;
@@ -232,9 +258,15 @@ void WorkerPool::reader(int index) {
       w.fd = -1;
       w.alive = false;
     }
-    if (w.pid > 0) {
+    pid_t pid;
+    {
+      std::lock_guard spawn_lock(w.spawn_mutex);
+      pid = w.pid;
+    }
+    if (pid > 0) {
       int status = 0;
-      ::waitpid(w.pid, &status, 0);
+      ::waitpid(pid, &status, 0);
+      std::lock_guard spawn_lock(w.spawn_mutex);
       w.pid = -1;
     }
     if (stopping_) return;
@@ -248,10 +280,11 @@ void WorkerPool::reader(int index) {
   }
 }
 
-void WorkerPool::shutdown() {
+void WorkerPool::shutdown(bool kill) {
   if (stopping_.exchange(true)) return;
   for (auto& w : workers_) {
     std::lock_guard lock(w->spawn_mutex);
+    if (kill && w->pid > 0) ::kill(w->pid, SIGKILL);  // not reaped yet: still our child
     if (w->fd >= 0) ::shutdown(w->fd, SHUT_RDWR);
   }
   for (auto& w : workers_) {

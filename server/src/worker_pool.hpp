@@ -1,8 +1,8 @@
 #pragma once
-// The daemon's side of its solver worker processes (worker.hpp; for races solved with Ipopt):
-// spawns them (this executable, `rapid worker`), sends worker_protocol.hpp requests, matches
-// replies, delivers events, and respawns a worker that died (its races' planners restart cold).
-// Thread-safe.
+// The daemon's side of its solver worker processes (worker.hpp; for races solved with Ipopt),
+// and `rapid tournament --jobs`'s (tournament_workers.hpp): spawns them (this executable,
+// `rapid worker`), sends worker_protocol.hpp requests, matches replies, delivers events, and
+// respawns a worker that died (its races' planners restart cold). Thread-safe.
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -22,20 +22,28 @@ namespace rapid::server {
 
 inline constexpr const char* kRaceNotOpen = "race_not_open";
 
+// This executable's path (/proc/self/exe; empty if unknown): the `exe` of the workers.
+std::string self_exe();
+
 class WorkerPool {
  public:
   // Events: (worker, event). Restarts: (worker) after a respawn, from a thread of its own.
   using EventHandler = std::function<void(int, wire::Event&&)>;
   using RestartHandler = std::function<void(int)>;
+  // A RunRaces's progress: (worker, race finished).
+  using RaceDoneHandler = std::function<void(int, const wire::RaceDone&)>;
 
-  // `exe`: the rapid binary; each worker runs `exe worker --fd 3`.
+  // `exe`: the rapid binary; each worker runs `exe worker --fd 3`. Handlers run on the pool's
+  // reader threads (one per worker), except on_restart.
   WorkerPool(int workers, std::string exe, int queue_limit, EventHandler on_event,
-             RestartHandler on_restart);
+             RestartHandler on_restart, RaceDoneHandler on_race_done = {});
   ~WorkerPool();
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
 
   int size() const { return static_cast<int>(workers_.size()); }
+  // The worker's process id now (-1 while it is dead or could not be started).
+  int pid(int worker) const;
   // Requests sent to the worker and not answered yet, including those whose caller stopped
   // waiting (the worker still has them queued).
   int in_flight(int worker) const;
@@ -60,8 +68,9 @@ class WorkerPool {
                              std::chrono::milliseconds timeout,
                              std::optional<std::chrono::steady_clock::time_point> start_by = {});
 
-  // Stops accepting calls, closes the channels, waits for the workers to exit.
-  void shutdown();
+  // Stops accepting calls, closes the channels, waits for the workers to exit. kill: SIGKILL
+  // them first (a tournament that failed does not wait for the others' races).
+  void shutdown(bool kill = false);
 
  private:
   struct Pending;
@@ -73,6 +82,7 @@ class WorkerPool {
   int queue_limit_;
   EventHandler on_event_;
   RestartHandler on_restart_;
+  RaceDoneHandler on_race_done_;
   std::vector<std::unique_ptr<Worker>> workers_;
   std::atomic<std::uint64_t> next_id_{1};
   std::atomic<int> restarts_{0};

@@ -1,11 +1,14 @@
 #include "worker_protocol.hpp"
 
+#include "rapid/io/tournament_json.hpp"
+
 namespace rapid::server::wire {
 
 namespace {
 
 // The message names on the wire: one table, read by encode and decode.
-constexpr const char* kOps[] = {"open_race", "close_race", "plan", "simulate", "sim_state"};
+constexpr const char* kOps[] = {"open_race", "close_race", "plan",
+                                "simulate",  "sim_state",  "run_races"};
 static_assert(std::size(kOps) == std::variant_size_v<Request>);
 
 std::string text(const Json& j) {
@@ -47,6 +50,11 @@ struct Encoder {
     if (m.realtime) h["realtime"] = *m.realtime;
   }
   void operator()(const SimStateQuery& m) const { h["race"] = m.race; }
+  void operator()(const RunRaces& m) const {
+    h["options"] = io::tournament_options_json(m.options);
+    h["races"] = m.races;
+    body = m.track_json;
+  }
 };
 
 template <std::size_t I = 0>
@@ -74,7 +82,10 @@ Frame encode(const Reply& r) {
   if (r.skipped) h["skipped"] = true;
   if (r.not_open) h["not_open"] = true;
   std::string body;
-  if (!r.plan.status.empty()) {
+  if (r.records) {
+    h["records"] = true;
+    body = io::race_records_json(*r.records);
+  } else if (!r.plan.status.empty()) {
     h["plan"] = {{"status", r.plan.status},
                  {"reason", r.plan.reason},
                  {"planner", r.plan.planner},
@@ -91,12 +102,26 @@ Frame encode(const Event& e) {
   return Frame{Json{{"event", e.event.kind}, {"race", e.race}}.dump(), e.event.body};
 }
 
+Frame encode(const RaceDone& d) {
+  return Frame{Json{{"race_done", d.race}}.dump(), {}};
+}
+
 Expected<std::pair<std::uint64_t, Request>> decode_request(const Frame& frame) {
   try {
     const Json h = Json::parse(frame.header);
     const std::uint64_t id = h.at("id").get<std::uint64_t>();
     auto request = blank(h.at("op").get<std::string>());
     if (!request) return api_error(500, "internal", "unknown worker request");
+    if (auto* m = std::get_if<RunRaces>(&*request)) {
+      auto options = io::parse_tournament_options(h.at("options"));
+      if (!options) {
+        return api_error(500, "internal",
+                         "unreadable worker request: options: " + options.error().message,
+                         options.error().field);
+      }
+      *m = RunRaces{frame.body, std::move(*options), h.at("races").get<std::vector<int>>()};
+      return std::pair<std::uint64_t, Request>{id, std::move(*request)};
+    }
     const std::string race = h.at("race").get<std::string>();
     if (auto* m = std::get_if<OpenRace>(&*request)) {
       *m = OpenRace{race, h.at("definition"), frame.body};
@@ -121,9 +146,18 @@ Expected<std::pair<std::uint64_t, Request>> decode_request(const Frame& frame) {
   }
 }
 
+std::uint64_t request_id(const Frame& frame) {
+  try {
+    return Json::parse(frame.header).at("id").get<std::uint64_t>();
+  } catch (const std::exception&) {
+    return 0;
+  }
+}
+
 std::optional<FromWorker> decode_from_worker(const Frame& frame) {
   try {
     const Json h = Json::parse(frame.header);
+    if (h.contains("race_done")) return FromWorker(RaceDone{h["race_done"].get<int>()});
     if (h.contains("event")) {
       return FromWorker(Event{h.at("race").get<std::string>(),
                               SimEvent{h.at("event").get<std::string>(), frame.body}});
@@ -133,7 +167,15 @@ std::optional<FromWorker> decode_from_worker(const Frame& frame) {
     if (!h.at("ok").get<bool>()) r.error = error_from(h.at("error"));
     r.skipped = h.value("skipped", false);
     r.not_open = h.value("not_open", false);
-    if (h.contains("plan")) {
+    if (h.value("records", false)) {
+      auto records = io::parse_race_records(frame.body);
+      if (records) {
+        r.records = std::move(*records);
+      } else {
+        r.error = api_error(500, "internal",
+                            "unreadable records from the worker: " + records.error().message);
+      }
+    } else if (h.contains("plan")) {
       const Json& p = h["plan"];
       r.plan.status = p.at("status").get<std::string>();
       r.plan.reason = p.at("reason").get<std::string>();

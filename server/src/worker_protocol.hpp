@@ -7,12 +7,14 @@
 #include <optional>
 #include <string>
 #include <variant>
+#include <vector>
 
 #include "api_error.hpp"
 #include "frame.hpp"
 #include "json_in.hpp"
 #include "race_engine.hpp"
 #include "race_json.hpp"
+#include "rapid/sim/tournament.hpp"
 
 namespace rapid::server::wire {
 
@@ -41,7 +43,15 @@ struct Simulate {
 struct SimStateQuery {
   std::string race;
 };
-using Request = std::variant<OpenRace, CloseRace, Plan, Simulate, SimStateQuery>;
+// `rapid tournament --jobs N` with Ipopt: races of one tournament, run one after another
+// (sim::run_races: one worker, one process, one MUMPS), answered with their records; a RaceDone
+// after each race.
+struct RunRaces {
+  std::string track_json;          // io::track_to_json
+  sim::TournamentOptions options;  // as run (sim::resolved); io::tournament_options_json
+  std::vector<int> races;          // indices, run in this order
+};
+using Request = std::variant<OpenRace, CloseRace, Plan, Simulate, SimStateQuery, RunRaces>;
 
 // Worker -> daemon: the answer to request `id` (answers come in request order).
 struct Reply {
@@ -51,21 +61,31 @@ struct Reply {
   bool not_open = false;          // the worker does not hold the race (it was restarted)
   PlanAnswer plan;                // a Plan's answer (its body is the API's answer)
   Json state;                     // Simulate's and SimStateQuery's answer
+  // RunRaces's answer, in the order asked (io::race_records_json on the wire: bitwise).
+  std::optional<std::vector<sim::RaceRecord>> records;
 };
 // Worker -> daemon, unsolicited: a simulation's events.
 struct Event {
   std::string race;
   SimEvent event;
 };
+// Worker -> daemon, unsolicited, while it answers a RunRaces: race `race` is finished.
+struct RaceDone {
+  int race = 0;
+};
 
 Frame encode(std::uint64_t id, const Request& request);
 Frame encode(const Reply& reply);
 Frame encode(const Event& event);
+Frame encode(const RaceDone& done);
 
 // The worker's side. An ApiError (500 internal) when the frame is not a request.
 Expected<std::pair<std::uint64_t, Request>> decode_request(const Frame& frame);
+// The id of a request decode_request could not read (0 when even that is unreadable), so that
+// its error reply still reaches the caller waiting for it.
+std::uint64_t request_id(const Frame& frame);
 // The daemon's side: a reply or an event, or nullopt for a frame that is neither.
-using FromWorker = std::variant<Reply, Event>;
+using FromWorker = std::variant<Reply, Event, RaceDone>;
 std::optional<FromWorker> decode_from_worker(const Frame& frame);
 
 }  // namespace rapid::server::wire

@@ -9,6 +9,7 @@
 #include "race_json.hpp"
 #include "rapid/io/options_json.hpp"
 #include "rapid/sim/builtin_tracks.hpp"
+#include "worker_protocol.hpp"
 #include "ws_message.hpp"
 
 #include <sys/socket.h>
@@ -258,6 +259,63 @@ TEST_CASE("worker frames: header and body survive, EOF is reported") {
   ::close(fds[0]);
   CHECK_FALSE(read_frame(fds[1], &f));
   ::close(fds[1]);
+}
+
+TEST_CASE("worker protocol: RunRaces, its records and its progress round-trip") {
+  wire::RunRaces m;
+  m.track_json = R"({"points": [[0, 0, 1, 1], [1, 0, 1, 1]]})";
+  m.options.seed = 18446744073709551557ULL;
+  m.options.starts = 5;
+  m.options.planner.solver = rapid::solver::SolverKind::ipopt;
+  m.options.sampling.speed = 1.0 / 3.0;
+  m.races = {1, 3};
+  const Frame frame = wire::encode(7, wire::Request(m));
+  auto decoded = wire::decode_request(frame);
+  REQUIRE(decoded.ok());
+  CHECK(decoded->first == 7);
+  const auto* r = std::get_if<wire::RunRaces>(&decoded->second);
+  REQUIRE(r != nullptr);
+  CHECK(r->track_json == m.track_json);
+  CHECK(r->races == m.races);
+  CHECK(r->options.seed == m.options.seed);
+  CHECK(r->options.starts == 5);
+  CHECK(r->options.planner.solver == rapid::solver::SolverKind::ipopt);
+  CHECK(r->options.sampling.speed == m.options.sampling.speed);
+
+  rapid::sim::RaceRecord record;
+  record.race = 3;
+  record.seed = 42;
+  record.planners = {rapid::solver::PlannerKind::rapid, rapid::solver::PlannerKind::reactive};
+  record.v_max = {2.4, 2.5};
+  record.solve_ms = {{1.0 / 3.0}, {}};
+  wire::Reply reply;
+  reply.id = 7;
+  reply.records = std::vector<rapid::sim::RaceRecord>{record};
+  auto back = wire::decode_from_worker(wire::encode(reply));
+  REQUIRE(back.has_value());
+  const auto* answer = std::get_if<wire::Reply>(&*back);
+  REQUIRE(answer != nullptr);
+  CHECK(answer->id == 7);
+  CHECK_FALSE(answer->error.has_value());
+  REQUIRE(answer->records.has_value());
+  REQUIRE(answer->records->size() == 1);
+  CHECK(answer->records->front().race == 3);
+  CHECK(answer->records->front().planners == record.planners);
+  CHECK(answer->records->front().solve_ms == record.solve_ms);
+
+  auto done = wire::decode_from_worker(wire::encode(wire::RaceDone{3}));
+  REQUIRE(done.has_value());
+  REQUIRE(std::holds_alternative<wire::RaceDone>(*done));
+  CHECK(std::get<wire::RaceDone>(*done).race == 3);
+
+  // Options the worker cannot read: an error naming the field, and its reply still finds the
+  // caller (request_id), who would otherwise wait for it forever.
+  Frame bad = frame;
+  bad.header = R"({"id": 9, "op": "run_races", "options": {"seed": "x"}, "races": [1]})";
+  auto refused = wire::decode_request(bad);
+  REQUIRE_FALSE(refused.ok());
+  CHECK(refused.error().field == "seed");
+  CHECK(wire::request_id(bad) == 9);
 }
 
 TEST_CASE("error answers: the field's path, and when to retry a refusal") {

@@ -636,6 +636,18 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   }
   CHECK(c == d);
 
+  // --processes: the same worker processes with ipm; progress comes from their RaceDone events.
+  const fs::path j3 = dir / ("rapid_tour_3_" + tag + ".json");
+  REQUIRE(run_cli(base + j3.string() + " --jobs 2 --processes", &out, &err) == 0);
+  CHECK(err.find("race 4/4") != std::string::npos);
+  json e = json::parse(slurp(j3));
+  fs::remove(j3);
+  CHECK(e["machine"]["parallelism"] == "processes");
+  e.erase("solve_ms");
+  e.erase("machine");
+  for (json& r : e["races"]) r.erase("solve_ms");
+  CHECK(a == e);
+
   CHECK(run_cli("tournament --ego bogus --starts 1", &out, &err) == 2);
   CHECK(err.find("--ego") != std::string::npos);
   CHECK(run_cli("tournament --agents 4 --starts 1", &out, &err) == 2);
@@ -653,6 +665,32 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   char start[64];
   std::snprintf(start, sizeof start, "start s %.3f", r1["initial_s"][0].get<double>());
   CHECK(out.find(start) != std::string::npos);
+}
+
+TEST_CASE("rapid tournament --jobs 2 with Ipopt: a worker that dies is an error naming it") {
+  // Kill one of the tournament's worker processes (children of the CLI) while it runs its races:
+  // the command fails at once (the other worker is stopped), names the worker, and does not
+  // retry. Whole races with Ipopt: seconds each, so the kill lands before they end.
+  const fs::path dir = fs::temp_directory_path();
+  const std::string tag = std::to_string(::getpid());
+  const fs::path err_path = dir / ("rapid_tour_kill_err_" + tag);
+  const fs::path code_path = dir / ("rapid_tour_kill_code_" + tag);
+  const std::string script =
+      std::string("'") + RAPID_CLI +
+      "' tournament --track hairpin --starts 4 --seed 7 --solver ipopt --jobs 2 >/dev/null 2>'" +
+      err_path.string() +
+      "' & p=$!; c=; for i in $(seq 1 400); do c=$(pgrep -P $p | head -n 1); [ -n \"$c\" ] && "
+      "break; sleep 0.05; done; sleep 0.2; kill -9 $c; wait $p; echo $? >'" +
+      code_path.string() + "'";
+  REQUIRE(std::system(script.c_str()) >= 0);
+  const std::string err = slurp(err_path), code = slurp(code_path);
+  fs::remove(err_path);
+  fs::remove(code_path);
+  CAPTURE(err);
+  CHECK(code == "1\n");  // kExitRuntime
+  CHECK(err.find("worker 1 of 2") != std::string::npos);
+  CHECK(err.find("died") != std::string::npos);
+  CHECK(err.find("races 0, 2") != std::string::npos);
 }
 
 TEST_CASE("rapid tournament --baseline-ego: every start again with only the ego swapped") {
