@@ -10,11 +10,14 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -205,13 +208,40 @@ TEST_CASE("ROS: the three-drone race end to end") {
     CHECK_MESSAGE(gaps[gaps.size() / 2] == doctest::Approx(0.1).epsilon(0.15), id);
     CHECK_MESSAGE(gaps.back() < 0.4, id);
   }
-  // Landed on separate slots of the finish line.
+  // Landed on separate slots of the finish line, without contact. The slots (0.5 m apart here)
+  // are the ones the log names ("to its landing slot (x, y)"; an exchange swaps two of them). A
+  // drone lands once within a few centimetres of its slot, but two neighbours that finished
+  // side by side came down 0.39 m apart (each ~0.05 m off towards the other): so the check is
+  // "nearest to a slot of its own, within 0.15 m of it, more than 0.3 m (two radii) apart".
   const json& dr = f.summary["drones"];
+  std::vector<std::array<double, 2>> slots;
+  const std::string tag = "to its landing slot (";
+  for (std::size_t at = f.log.find(tag); at != std::string::npos; at = f.log.find(tag, at + 1)) {
+    double x = 0, y = 0;
+    if (std::sscanf(f.log.c_str() + at + tag.size(), "%lf, %lf)", &x, &y) == 2) {
+      if (std::none_of(slots.begin(), slots.end(),
+                       [&](const auto& s) { return std::hypot(s[0] - x, s[1] - y) < 1e-6; }))
+        slots.push_back({x, y});
+    }
+  }
+  REQUIRE(slots.size() == 3);
+  std::set<std::size_t> taken;
+  for (const char* id : {"cf1", "cf2", "cf3"}) {
+    const double x = dr[id]["final"][0].get<double>(), y = dr[id]["final"][1].get<double>();
+    std::size_t best = 0;
+    for (std::size_t k = 1; k < slots.size(); ++k) {
+      if (std::hypot(slots[k][0] - x, slots[k][1] - y) <
+          std::hypot(slots[best][0] - x, slots[best][1] - y))
+        best = k;
+    }
+    CHECK_MESSAGE(std::hypot(slots[best][0] - x, slots[best][1] - y) < 0.15, id);
+    CHECK_MESSAGE(taken.insert(best).second, id << " landed on another drone's slot");
+  }
   for (const char* a : {"cf1", "cf2"})
     for (const char* b : {"cf2", "cf3"})
       if (std::string(a) < b)
         CHECK(std::hypot(dr[a]["final"][0].get<double>() - dr[b]["final"][0].get<double>(),
-                         dr[a]["final"][1].get<double>() - dr[b]["final"][1].get<double>()) > 0.4);
+                         dr[a]["final"][1].get<double>() - dr[b]["final"][1].get<double>()) > 0.3);
   const double closest = f.summary["min_pair_flying"].get<double>();
   MESSAGE("closest pair of flying drones " << closest << " m: " << f.summary["min_pair_at"].dump());
   CHECK(closest > 0.3);  // radius 0.15 m each: no contact
