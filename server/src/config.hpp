@@ -61,7 +61,7 @@ struct ServerConfig {
   // Concurrent solves on the daemon's threads (solve slots), and the number of solver worker
   // processes for Ipopt races; 0: one per core.
   int workers = 0;
-  bool demo = true;      // create the built-in demo race when the state is empty
+  bool demo = true;  // create the built-in demo race when the state is empty
   Limits limits;
 };
 

@@ -22,7 +22,7 @@ struct HttpRequest {
   std::string body;
   // A WebSocket plan message's request, parsed already (`body` is then empty): the message goes
   // through the same route as POST .../plan.
-  const Json* parsed_body = nullptr;
+  Json* parsed_body = nullptr;  // taken (moved) by the route
   std::string content_type;
   std::string authorization;
   std::string request_id;

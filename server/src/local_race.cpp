@@ -23,8 +23,7 @@ LocalRace::~LocalRace() {
   sim_wake_.wait(lock, [&] { return threads_ == 0; });
 }
 
-Expected<PlanAnswer> LocalRace::plan(const PlanCall& call, Clock::time_point started,
-                                     double deadline_ms) {
+Expected<PlanAnswer> LocalRace::plan(PlanCall call, Clock::time_point started, double deadline_ms) {
   std::optional<Clock::time_point> start_by;
   if (deadline_ms > 0) {
     const double expected_ms = admission_->expected_answer_ms(turn_.in_line());
@@ -46,10 +45,9 @@ Expected<PlanAnswer> LocalRace::plan(const PlanCall& call, Clock::time_point sta
     if (skipped_) ++*skipped_;
     return not_started_in_time(admission_->drain_ms());
   }
-  PlanCall budgeted = call;
-  budgeted.request.deadline_ms = remaining_deadline_ms(
+  call.request.deadline_ms = remaining_deadline_ms(
       call.request.deadline_ms, engine_.def().options.deadline_ms, monotonic_ns(started));
-  return engine_.plan(budgeted);
+  return engine_.plan(call);
 }
 
 double LocalRace::drain_ms() const {

@@ -21,8 +21,7 @@ class LocalRace final : public RaceHost {
             int deadline_margin_ms, SimEventSink sink, std::atomic<std::uint64_t>* skipped);
   ~LocalRace() override;  // stops the simulation's thread
 
-  Expected<PlanAnswer> plan(const PlanCall& call, Clock::time_point started,
-                            double deadline_ms) override;
+  Expected<PlanAnswer> plan(PlanCall call, Clock::time_point started, double deadline_ms) override;
   double drain_ms() const override;
   Expected<Json> simulate(const std::string& action, std::optional<bool> realtime) override;
   Expected<Json> sim_state() override;

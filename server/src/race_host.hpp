@@ -28,7 +28,7 @@ class RaceHost {
   // at once (503 overloaded, with a retry time), one not started by deadline +
   // limits.deadline_margin_ms is answered 503 then; a started plan gets what is left of the
   // deadline as its solver's budget.
-  virtual Expected<PlanAnswer> plan(const PlanCall& call, Clock::time_point started,
+  virtual Expected<PlanAnswer> plan(PlanCall call, Clock::time_point started,
                                     double deadline_ms) = 0;
   // How long until what the host holds now is answered [ms], at least 1 (a 429's Retry-After).
   virtual double drain_ms() const = 0;

@@ -479,7 +479,7 @@ Expected<std::string> Registry::plan_unmetered(const std::string& id, const Json
         r->host->drain_ms());
   }
   const double deadline_ms = call->request.deadline_ms.value_or(r->def.options.deadline_ms);
-  auto answer = r->host->plan(*call, started, deadline_ms);
+  auto answer = r->host->plan(std::move(*call), started, deadline_ms);
   --r->in_flight;
   if (!answer) return answer.error();
   ++r->plans_served;

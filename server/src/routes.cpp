@@ -25,7 +25,7 @@ HttpResponse from(const Expected<Json>& r, int status = 200) {
 }
 
 Expected<Json> body_json(const HttpRequest& request) {
-  if (request.parsed_body) return *request.parsed_body;
+  if (request.parsed_body) return std::move(*request.parsed_body);
   if (request.body.empty()) return api_error(400, "malformed_json", "the body is empty");
   return parse_json_body(request.body);
 }

@@ -50,12 +50,12 @@ Expected<wire::Reply> WorkerRace::call(const wire::Request& request,
   return reply;
 }
 
-Expected<PlanAnswer> WorkerRace::plan(const PlanCall& plan_call, Clock::time_point started,
+Expected<PlanAnswer> WorkerRace::plan(PlanCall plan_call, Clock::time_point started,
                                       double deadline_ms) {
   // Admission (docs/load.md): a plan that its busy worker is expected to answer only after the
   // deadline (its queue times the recent time per plan) is refused now; one the worker has not
   // started by deadline + deadline_margin_ms is answered 503 then (the worker skips it).
-  wire::Plan request{id_, plan_call, monotonic_ns(started), std::nullopt};
+  wire::Plan request{id_, std::move(plan_call), monotonic_ns(started), std::nullopt};
   std::optional<Clock::time_point> start_by;
   if (deadline_ms > 0) {
     const double expected_ms = pool_->expected_answer_ms(worker_);

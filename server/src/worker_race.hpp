@@ -18,8 +18,7 @@ class WorkerRace final : public RaceHost {
                                                     int worker, const Limits& limits);
   ~WorkerRace() override;
 
-  Expected<PlanAnswer> plan(const PlanCall& call, Clock::time_point started,
-                            double deadline_ms) override;
+  Expected<PlanAnswer> plan(PlanCall call, Clock::time_point started, double deadline_ms) override;
   double drain_ms() const override;
   Expected<Json> simulate(const std::string& action, std::optional<bool> realtime) override;
   Expected<Json> sim_state() override;

@@ -142,6 +142,33 @@ solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view
   }
 }
 
+namespace {
+
+// The start sampling's real-valued fields: one table, written (the tournament's options in its
+// result JSON and in the workers' RunRaces) and read (parse_tournament_options).
+const std::pair<const char*, double sim::StartSampling::*> kSamplingNumbers[] = {
+    {"leader_s_min", &sim::StartSampling::leader_s_min},
+    {"leader_s_max", &sim::StartSampling::leader_s_max},
+    {"distance_min", &sim::StartSampling::distance_min},
+    {"distance_max", &sim::StartSampling::distance_max},
+    {"lateral_margin", &sim::StartSampling::lateral_margin},
+    {"speed", &sim::StartSampling::speed}};
+
+json sampling_numbers_json(const sim::StartSampling& s) {
+  json out = json::object();
+  for (const auto& [key, member] : kSamplingNumbers) out[key] = s.*member;
+  return out;
+}
+
+// All of it, max_draws included: what a worker needs to draw the same starts.
+json sampling_json(const sim::StartSampling& s) {
+  json out = sampling_numbers_json(s);
+  out["max_draws"] = s.max_draws;
+  return out;
+}
+
+}  // namespace
+
 json tournament_options_json(const sim::TournamentOptions& o) {
   const sim::StartSampling& s = o.sampling;
   return json{{"ego", solver::to_string(o.ego)},
@@ -153,14 +180,7 @@ json tournament_options_json(const sim::TournamentOptions& o) {
               {"v_max_by_position", o.v_max_by_position},
               {"planner", planner_options_json(o.planner)},
               {"max_steps", optional_int(o.max_steps)},
-              {"sampling",
-               {{"leader_s_min", s.leader_s_min},
-                {"leader_s_max", s.leader_s_max},
-                {"distance_min", s.distance_min},
-                {"distance_max", s.distance_max},
-                {"lateral_margin", s.lateral_margin},
-                {"speed", s.speed},
-                {"max_draws", s.max_draws}}}};
+              {"sampling", sampling_json(s)}};
 }
 
 solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
@@ -189,12 +209,8 @@ solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
   if (const json* p = r.object("sampling")) {
     detail::StrictObject q(*p, "sampling");
     sim::StartSampling& s = o.sampling;
-    const std::pair<const char*, double*> numbers[] = {
-        {"leader_s_min", &s.leader_s_min},     {"leader_s_max", &s.leader_s_max},
-        {"distance_min", &s.distance_min},     {"distance_max", &s.distance_max},
-        {"lateral_margin", &s.lateral_margin}, {"speed", &s.speed}};
-    for (const auto& [key, member] : numbers) {
-      if (auto v = q.number(key)) *member = *v;
+    for (const auto& [key, member] : kSamplingNumbers) {
+      if (auto v = q.number(key)) s.*member = *v;
     }
     if (auto v = q.integer("max_draws")) s.max_draws = *v;
     q.finish();
@@ -230,13 +246,7 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
       {"max_steps", o.max_steps ? nlohmann::json(*o.max_steps) : nlohmann::json(nullptr)},
       {"v_max_by_position", o.v_max_by_position},
       {"options", planner_options_json(p)},
-      {"sampling",
-       {{"leader_s_min", s.leader_s_min},
-        {"leader_s_max", s.leader_s_max},
-        {"distance_min", s.distance_min},
-        {"distance_max", s.distance_max},
-        {"lateral_margin", s.lateral_margin},
-        {"speed", s.speed}}},
+      {"sampling", sampling_numbers_json(s)},
       {"starts", t.starts},
       {"ego_wins", t.ego_wins},
       {"opponent_wins", t.opponent_wins},
