@@ -101,6 +101,7 @@ void OcpTnlp::init() {
   hess_rows_.clear();
   hess_cols_.clear();
   frames_.clear();
+  memos_.clear();
   scratch_.clear();
   const int T = problem_.T;
   int offset = 0, row = 0;
@@ -148,6 +149,7 @@ void OcpTnlp::init() {
   for (size_t q = 0; q < problem_.half_planes.size(); ++q)
     if (problem_.half_planes[q].soft) soft_rows_.push_back(half_row_ + static_cast<int>(q));
   frames_.resize(problem_.agents.size() * (T + 1));
+  memos_.resize(frames_.size());
   int scratch = 0;
   for (const auto& a : problem_.agents) {
     scratch = std::max<int>(scratch, a.model->jacobian_pattern().size());
@@ -318,7 +320,8 @@ void OcpTnlp::update_frames(const double* x, bool new_x) {
     const OcpAgent& a = problem_.agents[k];
     for (int t = layout_[k].first_track_t; t <= T; ++t) {
       const Eigen::Vector2d p = pos(x, k, t);
-      frames_[k * (T + 1) + t] = problem_.track->project(p.x(), p.y(), a.s_hint[t]);
+      const size_t i = k * (T + 1) + t;
+      frames_[i] = problem_.track->project(p.x(), p.y(), a.s_hint[t], memos_[i]);
     }
   }
   frames_valid_ = true;

@@ -142,6 +142,7 @@ class OcpTnlp final : public Ipopt::TNLP {
   double max_slack_ = 0;
   std::vector<int> jac_rows_, jac_cols_, hess_rows_, hess_cols_;
   std::vector<TrackFrame> frames_;
+  std::vector<ProjectionMemo> memos_;  // per frame: the last window scan (a new problem: none)
   bool frames_valid_ = false;
   std::vector<double> scratch_;  // model Jacobian / Hessian values, negated multipliers
 

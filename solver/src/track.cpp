@@ -541,6 +541,14 @@ int Track::lap_of(double s) const {
 }
 
 TrackFrame Track::project(double x, double y, double s_hint) const {
+  return project_impl(x, y, s_hint, nullptr);
+}
+
+TrackFrame Track::project(double x, double y, double s_hint, ProjectionMemo& memo) const {
+  return project_impl(x, y, s_hint, &memo);
+}
+
+TrackFrame Track::project_impl(double x, double y, double s_hint, ProjectionMemo* memo) const {
   const Impl& m = *impl_;
   const Vector2d p(x, y);
   if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(s_hint)) {
@@ -555,21 +563,70 @@ TrackFrame Track::project(double x, double y, double s_hint) const {
   }
   const double step = m.h * std::max(1.0, std::round(kProjectScanStep / m.h));
   const int k_half = static_cast<int>(std::ceil(kProjectWindow / step));
-  double centre = s_hint, best_s = s_hint;
+  if (memo != nullptr && memo->reach > 0 && memo->s_hint == s_hint &&
+      std::hypot(x - memo->x, y - memo->y) < memo->reach) {
+    // Inside the remembered cell: the scan would keep the same (interior) sample.
+    double s = memo->best_s;
+    const bool ok = m.refine(p, memo->best_s, memo->best_s - step, memo->best_s + step, s);
+    return m.frame(p, s, ok);
+  }
+  // The first pass's sample points, for the memo's reach (windows wider than this are not
+  // remembered; the built-in knot spacings give at most 31 samples).
+  constexpr int kMaxMemoSamples = 64;
+  Vector2d samples[kMaxMemoSamples];
+  const bool keep = memo != nullptr && 2 * k_half + 1 <= kMaxMemoSamples;
+  double centre = s_hint, best_s = s_hint, first_d2 = 0;
+  int first_k = 0;
   bool interior = false;
-  for (int pass = 0; pass <= kProjectSlides && !interior; ++pass) {
+  int pass = 0;
+  for (; pass <= kProjectSlides && !interior; ++pass) {
     double best_d2 = std::numeric_limits<double>::infinity();
     int best_k = 0;
     for (int k = -k_half; k <= k_half; ++k) {
-      const double d2 = m.dist2(p, centre + k * step);
+      Vector2d c;
+      m.geo(centre + k * step, 0, &c);
+      const double d2 = (c - p).squaredNorm();  // = m.dist2(p, centre + k * step)
+      if (pass == 0 && keep) samples[k + k_half] = c;
       if (d2 < best_d2) {
         best_d2 = d2;
         best_k = k;
       }
     }
+    if (pass == 0) {
+      first_d2 = best_d2;
+      first_k = best_k;
+    }
     best_s = centre + best_k * step;
     interior = best_k != -k_half && best_k != k_half;
     centre = best_s;
+  }
+  if (keep) {
+    memo->reach = -1;
+    if (pass == 1 && interior) {
+      // Distance from p to the bisector of the nearest sample and each other sample: the nearest
+      // stays nearest within the smallest of them. Less a margin far above the rounding of the
+      // squared distances the scan compares.
+      const Vector2d& cb = samples[first_k + k_half];
+      double reach = std::numeric_limits<double>::infinity();
+      for (int k = -k_half; k <= k_half; ++k) {
+        if (k == first_k) continue;
+        const Vector2d& ck = samples[k + k_half];
+        const double sep = (ck - cb).norm();
+        if (!(sep > 0)) {
+          reach = -1;
+          break;
+        }
+        reach = std::min(reach, ((ck - p).squaredNorm() - first_d2) / (2.0 * sep));
+      }
+      reach -= 1e-9 * (1.0 + first_d2);
+      if (reach > 0) {
+        memo->x = x;
+        memo->y = y;
+        memo->s_hint = s_hint;
+        memo->best_s = best_s;
+        memo->reach = reach;
+      }
+    }
   }
   double s = best_s;
   const bool ok = m.refine(p, best_s, best_s - step, best_s + step, s);

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <new>
 #include <numbers>
 #include <random>
@@ -290,8 +291,66 @@ TEST_CASE("project allocates nothing") {
   const long before = g_allocations.load();
   double sum = 0;
   for (int i = 0; i < 1000; ++i) sum += t.project(p.x(), p.y(), 11.0 + 0.001 * i).s;
+  ProjectionMemo memo;
+  for (int i = 0; i < 1000; ++i) sum += t.project(p.x() + 1e-4 * i, p.y(), 11.0, memo).s;
   CHECK(g_allocations.load() == before);
   CHECK(sum > 0);
+}
+
+namespace {
+bool same_bits(const TrackFrame& a, const TrackFrame& b) {
+  auto eq = [](double x, double y) { return std::memcmp(&x, &y, sizeof x) == 0; };
+  bool same = eq(a.s, b.s) && eq(a.e, b.e) && eq(a.w_left, b.w_left) && eq(a.w_right, b.w_right) &&
+              eq(a.dwl_ds, b.dwl_ds) && eq(a.d2wl_ds2, b.d2wl_ds2) && eq(a.dwr_ds, b.dwr_ds) &&
+              eq(a.d2wr_ds2, b.d2wr_ds2) && a.converged == b.converged;
+  for (int i = 0; i < 2; ++i) {
+    same = same && eq(a.ds_dp[i], b.ds_dp[i]) && eq(a.de_dp[i], b.de_dp[i]);
+    for (int j = 0; j < 2; ++j)
+      same = same && eq(a.d2s_dp2(i, j), b.d2s_dp2(i, j)) && eq(a.d2e_dp2(i, j), b.d2e_dp2(i, j));
+  }
+  return same;
+}
+}  // namespace
+
+TEST_CASE("a projection memo changes no bit of project() and skips scans near its point") {
+  // Random walks of points with a fixed hint, as the OCP's callbacks see them across trial
+  // points: steps from 1e-6 m to 1 m, on and off the track, through the window's edge.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> uni(0, 1);
+  long calls = 0, reused = 0;
+  for (const auto& name : builtin_track_names()) {
+    CAPTURE(name);
+    const Track t = builtin(name);
+    for (int walk = 0; walk < 40; ++walk) {
+      const double s0 = t.length() * uni(rng);
+      const double hint = s0 + 2 * uni(rng) - 1;
+      Vector2d p = point_near(t, s0, 2 * uni(rng) - 1);
+      ProjectionMemo memo;
+      for (int i = 0; i < 50; ++i) {
+        const double scale = std::pow(10.0, -6.0 * uni(rng));
+        const double angle = 2 * std::numbers::pi * uni(rng);
+        p += scale * Vector2d(std::cos(angle), std::sin(angle));
+        const ProjectionMemo before = memo;
+        const TrackFrame with = t.project(p.x(), p.y(), hint, memo);
+        const TrackFrame without = t.project(p.x(), p.y(), hint);
+        CAPTURE(i);
+        CHECK(same_bits(with, without));
+        ++calls;
+        // A reused scan leaves the memo as it was (a new scan moves its point).
+        if (before.reach > 0 && memo.x == before.x && memo.y == before.y) ++reused;
+      }
+    }
+  }
+  MESSAGE(reused << " of " << calls << " projections reused a scan");
+  CHECK(reused > calls / 4);  // the memo is exercised, not only bypassed
+  // A changed hint scans again even at the same point.
+  const Track t = builtin("hairpin");
+  const Vector2d p = t.position(12.0) + 0.3 * t.normal(12.0);
+  ProjectionMemo memo;
+  t.project(p.x(), p.y(), 11.0, memo);
+  REQUIRE(memo.reach > 0);
+  CHECK(same_bits(t.project(p.x(), p.y(), 12.5, memo), t.project(p.x(), p.y(), 12.5)));
+  CHECK(memo.s_hint == 12.5);
 }
 
 TEST_CASE("a point far from the hint's window is not reported as converged") {

@@ -43,8 +43,20 @@ struct TrackSpec {
 // Default distance of the start line after the first point of an open track [m].
 inline constexpr double kDefaultOpenStartOffset = 3.0;
 
-
 // Projection of a point onto the centerline, with exact derivatives with respect to (x, y).
+// What project() learnt from its window scan at a point, so that a later projection of a nearby
+// point with the same hint can skip the scan (the OCP's callbacks project every agent and step at
+// every trial point; the scan was most of a small solve's work). The scan keeps the sample nearest
+// to the point; that sample stays the nearest while the point stays inside its Voronoi cell among
+// the window's samples, which contains the disc of radius `reach` around the scanned point. Only a
+// scan that did not slide its window is remembered. With or without a memo, project() returns the
+// same bits. A memo belongs to one caller (one point of one problem): plain data, no sharing.
+struct ProjectionMemo {
+  double x = 0, y = 0, s_hint = 0;  // where the remembered scan was made, and its hint
+  double best_s = 0;                // the scan's nearest sample
+  double reach = -1;                // radius of the disc where best_s stays nearest; < 0: none
+};
+
 struct TrackFrame {
   double s = 0;                     // unwrapped arc length of the closest centerline point
   double e = 0;                     // signed lateral offset, + left
@@ -102,6 +114,9 @@ class Track {
   // Local projection near an unwrapped hint (a few metres around it); the result s is unwrapped
   // consistently with the hint. Cheap enough to call inside Ipopt callbacks; allocates nothing.
   TrackFrame project(double x, double y, double s_hint) const;
+  // The same result, scanning only when the point left the memo's disc (or the hint changed);
+  // then the memo holds the new scan.
+  TrackFrame project(double x, double y, double s_hint, ProjectionMemo& memo) const;
   // Global projection over the whole centerline (closed tracks: s in [0, length)).
   TrackFrame locate(double x, double y) const;
 
@@ -117,6 +132,7 @@ class Track {
  private:
   struct Impl;
   explicit Track(std::shared_ptr<const Impl> impl);
+  TrackFrame project_impl(double x, double y, double s_hint, ProjectionMemo* memo) const;
   std::shared_ptr<const Impl> impl_;  // immutable, shared between copies
 };
 
