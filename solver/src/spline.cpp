@@ -9,11 +9,23 @@ namespace rapid::solver::detail {
 namespace {
 
 // j! / (j - m)!: the factor of tau^(j-m) in the m-th derivative of tau^j.
-double falling(int j, int m) {
+constexpr double falling(int j, int m) {
   double f = 1;
   for (int i = 0; i < m; ++i) f *= j - i;
   return f;
 }
+
+// falling(j, m) for j, m < kFallingTable, looked up in eval() (the track projection's innermost
+// loop): the same small integers, exact in double, so the same bits.
+constexpr int kFallingTable = 8;
+struct FallingTable {
+  double v[kFallingTable][kFallingTable] = {};
+  constexpr FallingTable() {
+    for (int j = 0; j < kFallingTable; ++j)
+      for (int m = 0; m < kFallingTable; ++m) v[j][m] = falling(j, m);
+  }
+};
+constexpr FallingTable kFalling;
 
 // Banded Gaussian elimination with partial pivoting (LAPACK's gbsv without the library): the
 // n x n matrix has kl sub- and ku super-diagonals; row r is stored over columns
@@ -270,12 +282,17 @@ void Spline::eval(double t, int nd, double* out) const {
   const double tau = (t - knots_[k]) / h;
   const int np = deg_ + 1;
   nd = std::min(nd, deg_);
+  const bool table = deg_ < kFallingTable;
   for (int i = 0; i < dim_; ++i) {
     const double* a = &coef_[(static_cast<size_t>(k) * dim_ + i) * np];
     double hm = 1;  // h^m
     for (int d = 0; d <= nd; ++d) {
       double v = 0;
-      for (int j = deg_; j >= d; --j) v = v * tau + a[j] * falling(j, d);
+      if (table) {
+        for (int j = deg_; j >= d; --j) v = v * tau + a[j] * kFalling.v[j][d];
+      } else {
+        for (int j = deg_; j >= d; --j) v = v * tau + a[j] * falling(j, d);
+      }
       out[d * dim_ + i] = v / hm;
       hm *= h;
     }

@@ -122,7 +122,7 @@ struct Track::Impl {
   bool refine(const Vector2d& p, double s0, double lo, double hi, double& s_out) const {
     auto g_of = [&](double s, double* gp) {
       Vector2d c[3];
-      geo(s, 2, c);
+      geo(s, gp ? 2 : 1, c);  // each order is evaluated on its own: c, c' the same bits
       const Vector2d r = c[0] - p;
       if (gp) *gp = c[1].squaredNorm() + r.dot(c[2]);
       return r.dot(c[1]);
