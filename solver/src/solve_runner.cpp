@@ -24,6 +24,8 @@ SolveOutcome outcome_of(IpmStatus status) {
   switch (status) {
     case IpmStatus::converged:
       return SolveOutcome::converged;
+    case IpmStatus::acceptable:
+      return SolveOutcome::acceptable;
     case IpmStatus::iteration_limit:
       return SolveOutcome::iteration_limit;
     case IpmStatus::time_limit:

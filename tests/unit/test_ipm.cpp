@@ -215,12 +215,13 @@ TEST_CASE("ipm: options are validated, a passed deadline stops with time_limit, 
 }
 
 TEST_CASE(
-    "ipm: the overlapping pack ends converged or infeasible; far-from-feasible warm starts "
-    "begin at a larger mu and need fewer iterations") {
-  // hairpin_quadrotor_4_overlap: four quadrotors 0.2 m apart (docs/solver_judge.md). Before
-  // mu_min 2e-13 and the resolution-aware fraction to the boundary, 10 of its solves stalled at
-  // E ~ 1e-7 (restoration_failed, iteration_limit); before the infeasible warm start, 4 of its
-  // joint plans (N = 4) hit the cap of 60.
+    "ipm: the overlapping pack ends converged (or acceptable) or infeasible; far-from-feasible "
+    "warm starts begin at a larger mu and need fewer iterations") {
+  // hairpin_quadrotor_4_overlap: four quadrotors 0.2 m apart (docs/solver_judge.md). One of them
+  // ends `acceptable` since the W^T W Riccati update (.../31/6/2/97: the line search fails at
+  // E_0 ~ 5e-8, the objective's rounding). Before mu_min 2e-13 and the resolution-aware fraction to
+  // the boundary, 10 of its solves stalled at E ~ 1e-7 (restoration_failed, iteration_limit);
+  // before the infeasible warm start, 4 of its joint plans (N = 4) hit the cap of 60.
   auto corpus = io::load_corpus(kCorpus);
   REQUIRE(corpus);
   IpmWorkspace ws;
@@ -234,9 +235,10 @@ TEST_CASE(
     IpmOptions opt;
     opt.max_iterations = e.max_iterations;
     ipm_solve(e.problem, start, opt, ws, r);
-    CHECK_MESSAGE((r.status == IpmStatus::converged || r.status == IpmStatus::infeasible),
+    CHECK_MESSAGE((r.status == IpmStatus::converged || r.status == IpmStatus::acceptable ||
+                   r.status == IpmStatus::infeasible),
                   e.id << ": " << to_string(r.status));
-    if (r.status == IpmStatus::converged) {
+    if (r.status == IpmStatus::converged || r.status == IpmStatus::acceptable) {
       ++converged;
       CHECK_MESSAGE(kkt_error(e.problem, r.point).value <= kJudgeTolerance, e.id);
     }

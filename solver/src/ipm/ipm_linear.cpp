@@ -115,7 +115,7 @@ void RiccatiKktSolver::bind(const StageLayout& L) {
       rebind(g.A, arena_.take(nx1 * nx), nx1, nx);
       rebind(g.B, arena_.take(nx1 * nu), nx1, nu);
       rebind(g.P, arena_.take(nx * nx), nx, nx);
-      rebind(g.K, arena_.take(nu * nx), nu, nx);
+      rebind(g.W, arena_.take(nu * nx), nu, nx);
       rebind(g.PA, arena_.take(nx1 * nx), nx1, nx);
       rebind(g.PB, arena_.take(nx1 * nu), nx1, nu);
       rebind(g.q, arena_.take(nx), nx);
@@ -130,15 +130,7 @@ void RiccatiKktSolver::bind(const StageLayout& L) {
     rebind(du_, arena_.take(max_nu), max_nu);
     rebind(next_, arena_.take(max_nx), max_nx);
     rebind(tmp_, arena_.take(max_nx), max_nx);
-    rebind(sym_, arena_.take(max_nx * max_nx), max_nx * max_nx);
   }
-}
-
-// The Cholesky factor L of R, in R's lower triangle: rhs <- R^-1 rhs, as Eigen's LLT::solve.
-template <class M>
-void llt_solve_in_place(const MatView& L, M&& rhs) {
-  L.triangularView<Eigen::Lower>().solveInPlace(rhs);
-  L.adjoint().triangularView<Eigen::Upper>().solveInPlace(rhs);
 }
 
 bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, double delta_w) {
@@ -203,18 +195,18 @@ bool RiccatiKktSolver::factor(const StageLayout& L, const CondensedSystem& s, do
       // In place: R becomes its factor (the same arithmetic as Eigen::LLT on a copy).
       Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> llt(g.R);
       if (llt.info() != Eigen::Success) return false;
-      g.K = g.S;
-      llt_solve_in_place(g.R, g.K);
-      g.K = -g.K;
+      // P = Q - S^T R^-1 S = Q - W^T W with W = L^-1 S: one triangular solve and a symmetric
+      // rank update of the lower triangle (half the flops of forming K = -R^-1 S and S^T K),
+      // mirrored into the upper one, so P is exactly symmetric.
+      g.W = g.S;
+      g.R.triangularView<Eigen::Lower>().solveInPlace(g.W);
       g.P = g.Q;
-      g.P.noalias() += g.S.transpose() * g.K;
+      g.P.selfadjointView<Eigen::Lower>().rankUpdate(g.W.transpose(), -1.0);
     } else {
       g.P = g.Q;
     }
-    // Symmetrised: P <- (P + P^T) / 2 through the scratch (P + P^T reads P transposed).
-    MatView sum(sym_.data(), g.P.rows(), g.P.cols());
-    sum = g.P + g.P.transpose();
-    g.P = 0.5 * sum;
+    for (Eigen::Index j = 1; j < g.P.cols(); ++j)  // the upper triangle from the lower
+      g.P.col(j).head(j) = g.P.row(j).head(j).transpose();
     if (!g.P.allFinite()) return false;
   }
   return true;
@@ -237,11 +229,11 @@ bool RiccatiKktSolver::substitute(const StageLayout& L, const CondensedSystem& s
       g.r.noalias() += g.B.transpose() * g.h;
     }
     if (nu > 0) {
+      // k holds L^-1 r; the step's du = -L^-T (L^-1 r + W dx), and p = q - S^T R^-1 r.
       g.k = g.r;
-      llt_solve_in_place(g.R, g.k);
-      g.k = -g.k;
+      g.R.triangularView<Eigen::Lower>().solveInPlace(g.k);
       g.p = g.q;
-      g.p.noalias() += g.S.transpose() * g.k;
+      g.p.noalias() -= g.W.transpose() * g.k;
     } else {
       g.p = g.q;
     }
@@ -254,7 +246,9 @@ bool RiccatiKktSolver::substitute(const StageLayout& L, const CondensedSystem& s
     const auto dx = dx_.head(nxt);
     auto du = du_.head(L.nu[t]);
     du = g.k;
-    du.noalias() += g.K * dx;
+    du.noalias() += g.W * dx;
+    g.R.triangularView<Eigen::Lower>().adjoint().solveInPlace(du);
+    du = -du;
     d.segment(L.offset[t], L.nx[t]) = dx;
     d.segment(L.offset[t] + L.nx[t], L.nu[t]) = du;
     if (t < T) {

@@ -171,7 +171,6 @@ class RiccatiKktSolver {
     rebind(du_, o.du_.data(), o.du_.size());
     rebind(next_, o.next_.data(), o.next_.size());
     rebind(tmp_, o.tmp_.data(), o.tmp_.size());
-    rebind(sym_, o.sym_.data(), o.sym_.size());
     arena_ = std::move(o.arena_);
     o.bound_nx_.clear();
     return *this;
@@ -180,9 +179,10 @@ class RiccatiKktSolver {
  private:
   struct Stage {
     // S: nu x nx (after the recursion: S~). R holds its Cholesky factor L (lower triangle) after
-    // factor(): the LLT is computed in place.
+    // factor(): the LLT is computed in place. W = L^-1 S~ (nu x nx): the feedback gain is
+    // K = -L^-T W, never formed. k: L^-1 r after substitute()'s backward pass.
     MatView Q{nullptr, 0, 0}, S{nullptr, 0, 0}, R{nullptr, 0, 0}, A{nullptr, 0, 0},
-        B{nullptr, 0, 0}, P{nullptr, 0, 0}, K{nullptr, 0, 0}, PA{nullptr, 0, 0}, PB{nullptr, 0, 0};
+        B{nullptr, 0, 0}, P{nullptr, 0, 0}, W{nullptr, 0, 0}, PA{nullptr, 0, 0}, PB{nullptr, 0, 0};
     VecView q{nullptr, 0}, r{nullptr, 0}, c{nullptr, 0}, p{nullptr, 0}, k{nullptr, 0},
         h{nullptr, 0};
   };
@@ -190,7 +190,6 @@ class RiccatiKktSolver {
   std::vector<Stage> st_;
   std::vector<int> bound_nx_, bound_nu_;  // the shapes bound
   VecView dx_{nullptr, 0}, du_{nullptr, 0}, next_{nullptr, 0}, tmp_{nullptr, 0};
-  VecView sym_{nullptr, 0};  // max nx^2: the symmetrisation's scratch
   Arena arena_;
 };
 

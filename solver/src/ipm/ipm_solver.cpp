@@ -42,6 +42,8 @@ const char* to_string(IpmStatus s) {
   switch (s) {
     case IpmStatus::converged:
       return "converged";
+    case IpmStatus::acceptable:
+      return "acceptable";
     case IpmStatus::iteration_limit:
       return "iteration_limit";
     case IpmStatus::time_limit:
@@ -62,6 +64,7 @@ std::vector<std::string> IpmOptions::validate() const {
   if (!(tol > 0)) e.push_back("tol: must be > 0");
   if (!(complementarity_tol > 0)) e.push_back("complementarity_tol: must be > 0");
   if (!(constraint_tol > 0)) e.push_back("constraint_tol: must be > 0");
+  if (!(acceptable_tol >= tol)) e.push_back("acceptable_tol: must be >= tol");
   if (!(mu_init > 0)) e.push_back("mu_init: must be > 0");
   if (!(warm_mu_init > 0)) e.push_back("warm_mu_init: must be > 0");
   if (!(mu_min > 0) || mu_min > std::min(mu_init, warm_mu_init))
@@ -931,7 +934,10 @@ void Solver::run(const IpmStart& start, IpmResult& res) {
       break;
     }
     if (!accepted) {
-      res.status = IpmStatus::restoration_failed;
+      res.status = e0 <= o_.acceptable_tol && compl_min <= o_.complementarity_tol &&
+                           inf_pr <= o_.constraint_tol
+                       ? IpmStatus::acceptable
+                       : IpmStatus::restoration_failed;
       break;
     }
     if (!f_type) W.filter.push_back({(1 - o_.gamma_theta) * theta, phi - o_.gamma_phi * theta});

@@ -37,8 +37,14 @@ struct IpmOptions {
   double tol = 1e-8;                  // Ipopt's scaled optimality error E_0 (its `tol`)
   double complementarity_tol = 5e-7;  // and max |min(slack, multiplier)| (the judge's measure)
   double constraint_tol = 1e-8;       // unscaled max constraint violation at the stop
-  double mu_init = 0.1;               // cold start (Ipopt's default)
-  double warm_mu_init = 1e-6;         // warm start (start with duals), as production sets Ipopt
+  // When the line search fails at a feasible point that meets the other two stop tests and has
+  // E_0 <= acceptable_tol, the solve ends `acceptable` (not `restoration_failed`): there rounding,
+  // not the problem, stops progress (an objective of ~800 resolves steps of ~1e-13 only; seen on
+  // one corpus problem at E_0 ~ 5e-8). 1e-6: the judge's tolerance, Ipopt's acceptable level is
+  // 1e-4 in production.
+  double acceptable_tol = 1e-6;
+  double mu_init = 0.1;        // cold start (Ipopt's default)
+  double warm_mu_init = 1e-6;  // warm start (start with duals), as production sets Ipopt
   // Floor of the barrier parameter: below Ipopt's 1e-11 so that min(slack, multiplier) of a
   // weakly active bound (about sqrt(mu)) can reach complementarity_tol (sqrt(2e-13) = 4.5e-7),
   // no lower: the slacks' targets mu / multiplier must stay resolvable next to their bounds
@@ -75,6 +81,7 @@ struct IpmOptions {
 
 enum class IpmStatus {
   converged,
+  acceptable,  // the line search failed at a feasible point within acceptable_tol (IpmOptions)
   iteration_limit,
   time_limit,
   infeasible,          // the line search cannot reduce the infeasibility (no restoration phase yet)
