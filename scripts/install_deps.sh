@@ -25,6 +25,9 @@ TEST_PACKAGES=(
   # systemd-analyze, for deploy_unit's `systemd-analyze verify deploy/rapid.service` (a
   # debootstrap minbase has no systemd; verify needs no running systemd).
   systemd
+  # The fleet test (tests/integration/test_fleet.py): two daemons behind HAProxy with
+  # deploy/haproxy.cfg.
+  haproxy
   # The dashboard's browser tests: Debian's chromium and Node.js (18 on Debian 12).
   chromium nodejs
 )

@@ -181,6 +181,9 @@ Json Router::openapi() const {
             "(docs/tracks.md)"},
            {"schema", {{"type", "string"}, {"enum", {"true", "false"}}}}});
     }
+    if (r.pattern == "/api/v1/races/{id}" && r.method == "PUT") {
+      params[0]["schema"]["pattern"] = "^[A-Za-z0-9_-]{1,64}$";
+    }
     if (r.pattern == "/api/v1/races/{id}/log") {
       for (const char* q : {"from", "limit"}) {
         params.push_back({{"name", q},
@@ -208,9 +211,14 @@ Json Router::openapi() const {
     if (r.websocket) {
       responses["101"] = {{"description", "switching to the WebSocket protocol"}};
     } else {
-      responses[r.method == "POST" && r.response_schema.find("Created") != std::string::npos
-                    ? "201"
-                    : "200"] = ok;
+      const bool creates = r.response_schema.find("Created") != std::string::npos;
+      if (creates && r.method == "PUT") {
+        responses["201"] = ok;
+        responses["200"] = {{"description", "the race exists with the same definition"},
+                            {"content", ok["content"]}};
+      } else {
+        responses[creates && r.method == "POST" ? "201" : "200"] = ok;
+      }
     }
     responses["default"] = {{"description", "an error (docs/api.md lists the codes)"},
                             {"content", {{"application/json", {{"schema", ref("Error")}}}}}};

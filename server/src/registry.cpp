@@ -329,7 +329,10 @@ Expected<Json> Registry::upload_track(const std::string& name, const std::string
   return Json{{"name", name}};
 }
 
-Expected<Json> Registry::create_race(const Json& body, std::optional<std::string> fixed_id) {
+Expected<Registry::Created> Registry::create_race(const Json& body, std::optional<std::string> id) {
+  if (id && !is_plain_identifier(*id)) {
+    return api_error(400, "invalid_id", "race ids are [A-Za-z0-9_-]{1,64}", "id");
+  }
   auto def = parse_race_def(body, config_.limits, [this](const std::string& n) {
     std::lock_guard lock(mutex_);
     return track_of(n);
@@ -338,27 +341,38 @@ Expected<Json> Registry::create_race(const Json& body, std::optional<std::string
   std::shared_ptr<Race> race;
   {
     std::lock_guard lock(mutex_);
+    if (id) {
+      // Before the count: a client that repeats its PUT (it lost the answer) on a full daemon
+      // still learns that its race exists.
+      if (creating_.count(*id) != 0) {
+        return api_error(409, "race_exists", "race '" + *id + "' is being created", "id");
+      }
+      if (const auto it = races_.find(*id); it != races_.end()) {
+        if (it->second->def_json == race_def_json(*def)) return Created{*id, false};
+        return api_error(409, "race_exists",
+                         "race '" + *id +
+                             "' exists with another definition (GET it to see which; DELETE it "
+                             "first to replace it)",
+                         "id");
+      }
+    }
     if (static_cast<int>(races_.size() + creating_.size()) >= config_.limits.max_races) {
       return api_error(422, "out_of_range",
                        "the daemon holds " + std::to_string(config_.limits.max_races) +
                            " races already: delete some",
                        "");
     }
-    auto taken = [&](const std::string& id) {
-      return races_.count(id) != 0 || creating_.count(id) != 0;
-    };
-    std::string id;
-    do {
-      id = fixed_id ? *fixed_id : new_race_id();
-    } while (!fixed_id && taken(id));
-    if (taken(id)) return api_error(409, "race_exists", "race exists");
-    creating_.insert(id);  // the race is listed once its host is ready
-    race = std::make_shared<Race>(id, store_.get());
+    std::string new_id = id ? *id : new_race_id();
+    while (!id && (races_.count(new_id) != 0 || creating_.count(new_id) != 0)) {
+      new_id = new_race_id();
+    }
+    creating_.insert(new_id);  // the race is listed once its host is ready
+    race = std::make_shared<Race>(new_id, store_.get());
     race->def = std::move(*def);
     race->def_json = race_def_json(race->def);
     race->created_ms = now_ms();
   }
-  auto fail = [&](ApiError e) -> Expected<Json> {
+  auto fail = [&](ApiError e) -> Expected<Created> {
     std::lock_guard lock(mutex_);
     creating_.erase(race->id);
     return e;
@@ -384,7 +398,7 @@ Expected<Json> Registry::create_race(const Json& body, std::optional<std::string
                race->def.agents.size(), solver::to_string(race->def.options.solver),
                worker < 0 ? std::string("planned on the daemon's threads")
                           : "worker " + std::to_string(worker));
-  return Json{{"race_id", race->id}};
+  return Created{race->id, true};
 }
 
 Json Registry::list_races() const {

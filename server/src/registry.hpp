@@ -49,8 +49,15 @@ class Registry {
   // closed: the upload's ?closed=true|false (unset: the reader decides, docs/tracks.md).
   Expected<Json> upload_track(const std::string& name, const std::string& content_type,
                               const std::string& body, std::optional<bool> closed = {});
-  // Races.
-  Expected<Json> create_race(const Json& body, std::optional<std::string> fixed_id = {});
+  // Races. `id`: the caller's (PUT /api/v1/races/{id}: a plain identifier, else a 400
+  // invalid_id naming `id`); none: the daemon makes one. An id that holds a race already is
+  // `created` false when the definition is the same (defaults filled in, as GET writes it back),
+  // else a 409 race_exists.
+  struct Created {
+    std::string id;
+    bool created = true;
+  };
+  Expected<Created> create_race(const Json& body, std::optional<std::string> id = {});
   Json list_races() const;
   Expected<Json> get_race(const std::string& id) const;
   Expected<Json> delete_race(const std::string& id);

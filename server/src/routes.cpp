@@ -155,7 +155,20 @@ Router::Router(Registry* registry, Metrics* metrics, std::string web_root, std::
       [&reg](HttpRequest& req) {
         auto body = body_json(req);
         if (!body) return error_response(body.error());
-        return from(reg.create_race(*body), 201);
+        auto made = reg.create_race(*body);
+        if (!made) return error_response(made.error());
+        return json_response(201, Json{{"race_id", made->id}}.dump());
+      });
+  // The client's id: a balancer in front of several daemons routes every request of a race by
+  // its id (deploy/haproxy.cfg), so the id has to exist before the race does.
+  add("PUT", "/api/v1/races/{id}", true,
+      "Create a race with the client's id (201; 200 if it exists with the same definition)",
+      "RaceDefinition", "RaceCreated", [&reg](HttpRequest& req) {
+        auto body = body_json(req);
+        if (!body) return error_response(body.error());
+        auto made = reg.create_race(*body, req.params["id"]);
+        if (!made) return error_response(made.error());
+        return json_response(made->created ? 201 : 200, Json{{"race_id", made->id}}.dump());
       });
   add("GET", "/api/v1/races", false, "Every race, in creation order", "", "RaceList",
       [&reg](HttpRequest&) { return json_response(200, reg.list_races().dump()); });

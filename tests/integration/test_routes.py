@@ -25,6 +25,7 @@ ROUTES: Set[Tuple[str, str]] = {
     ("GET", "/api/v1/tracks/{}"),
     ("POST", "/api/v1/tracks"),
     ("POST", "/api/v1/races"),
+    ("PUT", "/api/v1/races/{}"),
     ("GET", "/api/v1/races"),
     ("GET", "/api/v1/races/{}"),
     ("DELETE", "/api/v1/races/{}"),
@@ -341,6 +342,50 @@ class RoutesTest(DaemonTestCase):
             self.assertEqual(json.loads(payload)["error"]["code"], "not_found")
         # The stream route without an Upgrade is not a 404/405 either.
         self.assertIn(("GET", "/api/v1/races/{}/stream"), answered)
+
+
+class PutRaceTest(DaemonTestCase):
+    """PUT /api/v1/races/{id}: the client's id (what a fleet behind a balancer needs)."""
+
+    def test_put_made_same_other_and_bad_ids(self):
+        c = self.client
+        definition = {"track": "hairpin", "agents": AGENTS}
+        status, _, payload = c.request_raw("PUT", "/api/v1/races/arm_1-A", json.dumps(definition),
+                                           "application/json")
+        self.assertEqual((status, json.loads(payload)), (201, {"race_id": "arm_1-A"}))
+        self.assertIn("arm_1-A", [r["race_id"] for r in c.races()])
+        # Again with the same definition, written as the daemon writes it back: 200, one race.
+        full = c.race("arm_1-A")["definition"]
+        for body in (definition, full):
+            status, _, payload = c.request_raw("PUT", "/api/v1/races/arm_1-A", json.dumps(body),
+                                               "application/json")
+            self.assertEqual((status, json.loads(payload)), (200, {"race_id": "arm_1-A"}))
+        self.assertEqual([r["race_id"] for r in c.races()].count("arm_1-A"), 1)
+        # The client's helper: PUT with race_id, the same definition again is no error.
+        self.assertEqual(c.create_race(definition, race_id="arm_1-A"), "arm_1-A")
+        other = {"track": "hairpin", "agents": [dict(AGENTS[0], v_max=2.0), AGENTS[1]]}
+        with self.assertRaises(RapidError) as ctx:
+            c.create_race(other, race_id="arm_1-A")
+        self.assertEqual((ctx.exception.status, ctx.exception.code, ctx.exception.field),
+                         (409, "race_exists", "id"))
+        self.assertEqual(c.race("arm_1-A")["definition"]["agents"][0]["v_max"], 2.4)
+        plan = c.plan("arm_1-A", {"a0": HAIRPIN_GRID[0], "a1": HAIRPIN_GRID[1]}, ego="a0")
+        self.assertIn("a0", plan["plans"])
+        # A daemon-made id can be PUT too (same definition: 200).
+        made = c.create_race(definition)
+        self.assertEqual(c.create_race(definition, race_id=made), made)
+        for bad in ("no.dots", "x" * 65, "a%20b", "%2E%2E", "caf%C3%A9"):
+            status, _, payload = c.request_raw("PUT", f"/api/v1/races/{bad}",
+                                               json.dumps(definition), "application/json")
+            err = json.loads(payload)["error"]
+            self.assertEqual((status, err["code"], err["field"]), (400, "invalid_id", "id"), bad)
+        # A bad definition under a good id is the definition's error, and makes no race.
+        status, _, payload = c.request_raw("PUT", "/api/v1/races/arm-2", '{"track": "hairpin"}',
+                                           "application/json")
+        self.assertEqual((status, json.loads(payload)["error"]["field"]), (400, "agents"))
+        self.assertNotIn("arm-2", [r["race_id"] for r in c.races()])
+        status, _, payload = c.request_raw("PUT", "/api/v1/races/arm-2", "", None)
+        self.assertEqual((status, json.loads(payload)["error"]["code"]), (400, "malformed_json"))
 
 
 class MediaTypeParametersTest(DaemonTestCase):

@@ -177,6 +177,34 @@ TEST_CASE("races: create, list, get, delete and their errors") {
   CHECK(del_again.error().status == 404);
 }
 
+TEST_CASE("races: PUT with the client's id: made, the same again, another definition, a bad id") {
+  rc::Client client(options());
+  auto made = client.create_race(quad_race(), "cpp-put-1");
+  REQUIRE(made.ok());
+  CHECK(*made == "cpp-put-1");
+  auto again = client.create_race(quad_race(), "cpp-put-1");  // 200: it exists, same definition
+  REQUIRE(again.ok());
+  CHECK(*again == "cpp-put-1");
+  auto race = client.race("cpp-put-1");
+  REQUIRE(race.ok());
+  CHECK(race->summary.track == "hairpin");
+
+  auto other = quad_race();
+  other.agents[1].v_max = 1.2;
+  auto conflict = client.create_race(other, "cpp-put-1");
+  REQUIRE(!conflict.ok());
+  CHECK(conflict.error().status == 409);
+  CHECK(conflict.error().code == "race_exists");
+  CHECK(conflict.error().field == "id");
+
+  auto bad = client.create_race(quad_race(), "no.dots");
+  REQUIRE(!bad.ok());
+  CHECK(bad.error().status == 400);
+  CHECK(bad.error().code == "invalid_id");
+  CHECK(bad.error().field == "id");
+  REQUIRE(client.delete_race("cpp-put-1").ok());
+}
+
 TEST_CASE("plan: a solved plan, keep-alive, and the error cases") {
   rc::Client client(options());
   auto id = client.create_race(quad_race());

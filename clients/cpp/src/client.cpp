@@ -146,15 +146,18 @@ struct Client::Impl {
     return transport(Error::connection_closed, method + " " + target + ": connection lost");
   }
 
-  // An answer with the expected status decoded by `decode`, else the daemon's Error.
+  // An answer with the expected status (or `also`, when not 0) decoded by `decode`, else the
+  // daemon's Error.
   template <class T, class F>
   Result<T> call(const std::string& method, const std::string& target, const std::string& body,
                  int expected, F decode,
                  std::chrono::milliseconds timeout = std::chrono::milliseconds{0},
-                 const std::string& content_type = "application/json") {
+                 const std::string& content_type = "application/json", int also = 0) {
     auto raw = exchange(method, target, body, content_type, timeout);
     if (!raw) return raw.error();
-    if (raw->status != expected) return codec::error_from(raw->status, raw->body);
+    if (raw->status != expected && (also == 0 || raw->status != also)) {
+      return codec::error_from(raw->status, raw->body);
+    }
     json j;
     Error e;
     if (!codec::parse_object(raw->body, &j, &e)) {
@@ -211,6 +214,14 @@ Result<std::string> Client::upload_track(const std::string& name, const std::str
 Result<std::string> Client::create_race(const RaceDefinition& definition) {
   return impl_->call<std::string>("POST", "/api/v1/races", codec::to_json(definition).dump(), 201,
                                   [](const json& j) { return j.at("race_id").get<std::string>(); });
+}
+
+Result<std::string> Client::create_race(const RaceDefinition& definition,
+                                        const std::string& race_id) {
+  return impl_->call<std::string>(
+      "PUT", "/api/v1/races/" + segment(race_id), codec::to_json(definition).dump(), 201,
+      [](const json& j) { return j.at("race_id").get<std::string>(); },
+      std::chrono::milliseconds{0}, "application/json", 200);
 }
 
 Result<std::vector<RaceSummary>> Client::races() {

@@ -51,8 +51,8 @@ class RapidError(Exception):
     ``status`` is the HTTP status (None for an error received over the WebSocket, which has no
     status), ``code`` the stable code of docs/api.md's error table, ``field`` the JSON path of the
     offending input ("" when none). ``body`` is the raw answer text. ``retry_after_ms`` is, for a
-    refusal under load (429 too_many_requests, 503 overloaded), the daemon's estimate of when a
-    retry may be served (also sent as the HTTP ``Retry-After`` header in whole seconds); None
+    refusal under load (429 too_many_requests, 503 overloaded; and a fleet balancer's 503
+    daemon_unavailable), the daemon's estimate of when a retry may be served (also sent as the HTTP ``Retry-After`` header in whole seconds); None
     when the error carries none.
     """
 
@@ -289,14 +289,23 @@ class RapidClient:
                     track: Optional[str] = None,
                     agents: Optional[Sequence[Mapping[str, Any]]] = None,
                     planner: Optional[Mapping[str, Any]] = None,
-                    simulation: Optional[Mapping[str, Any]] = None) -> str:
+                    simulation: Optional[Mapping[str, Any]] = None,
+                    race_id: Optional[str] = None) -> str:
         """``POST /api/v1/races``; returns the race id. Either a whole ``definition`` dict or its
-        parts as keywords (keywords override the dict's keys)."""
+        parts as keywords (keywords override the dict's keys).
+
+        ``race_id``: the race's id, chosen by the caller (``PUT /api/v1/races/{id}``, a plain
+        identifier ``[A-Za-z0-9_-]{1,64}``), as a fleet of daemons behind a balancer needs
+        (docs/deploy.md). Creating it again with the same definition is not an error (the daemon
+        answers 200 instead of 201); with another definition it is a 409 ``race_exists``."""
         body: Dict[str, Any] = dict(definition or {})
         for key, value in (("track", track), ("agents", agents), ("planner", planner),
                            ("simulation", simulation)):
             if value is not None:
                 body[key] = value
+        if race_id is not None:
+            return self.request("PUT", "/api/v1/races/" + urllib.parse.quote(race_id, safe=""),
+                                body)["race_id"]
         return self.request("POST", "/api/v1/races", body)["race_id"]
 
     def races(self) -> List[JsonDict]:

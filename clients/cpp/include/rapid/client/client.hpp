@@ -51,6 +51,10 @@ class Client {
                                    std::optional<bool> closed = std::nullopt);
 
   Result<std::string> create_race(const RaceDefinition& definition);  // the race id
+  // PUT /api/v1/races/{race_id}: the caller's id ([A-Za-z0-9_-]{1,64}), as a fleet of daemons
+  // behind a balancer needs (docs/deploy.md). The race id on 201 (made) and on 200 (it exists with
+  // the same definition); another definition is a 409 race_exists.
+  Result<std::string> create_race(const RaceDefinition& definition, const std::string& race_id);
   Result<std::vector<RaceSummary>> races();
   Result<Race> race(const std::string& race_id);
   Result<std::string> delete_race(const std::string& race_id);  // the deleted id
