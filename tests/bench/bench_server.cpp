@@ -11,10 +11,14 @@
 //         server on loopback TCP that reads a request of a plan request's size, busy-waits the
 //         http part's median solve time and answers with a plan answer's size; round trip minus
 //         that pause. No daemon can have less overhead than this on the same machine.
+//   via (--via URL, instead of the parts above): a balancer in front of the daemon (HAProxy with
+//         deploy/haproxy.cfg); one race, plans alternating between the daemon and the balancer,
+//         one keep-alive connection each: what the balancer adds per plan.
 // Prints one JSON document on stdout (and --json FILE); progress on stderr. docs/bench_server.md.
 //
-// Usage: bench_server [--rapid PATH | --url http://127.0.0.1:PORT] [--requests N] [--warmup N]
-//                     [--duration S] [--levels 1,10,100] [--workers N] [--json FILE]
+// Usage: bench_server [--rapid PATH | --url http://127.0.0.1:PORT] [--via http://HOST:PORT]
+//                     [--requests N] [--warmup N] [--duration S] [--levels 1,10,100] [--workers N]
+//                     [--json FILE]
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <netinet/in.h>
@@ -357,6 +361,7 @@ OJson transport_floor(int n, int warmup, double pause_ms, std::size_t request_by
 struct Options {
   std::string rapid = RAPID_CLI;
   std::string url;
+  std::string via;  // a balancer in front of the daemon: the `via` part only
   int requests = 500;
   int warmup = 50;
   double duration_s = 10;
@@ -456,6 +461,79 @@ class Bench {
     return out;
   }
 
+  // One race, its plans alternating between the daemon and `via` (a balancer in front of it),
+  // one keep-alive connection each, so both see the same load and the same warm start.
+  OJson via_balancer(const Endpoint& via) {
+    HttpClient via_admin(via);
+    // An id the balancer sends to this daemon: made here, then looked up through the balancer
+    // (the bench knows nothing of the balancer's hash).
+    std::string id;
+    for (int k = 0; k < 64 && id.empty(); ++k) {
+      const std::string candidate = "bench-via-" + std::to_string(k);
+      const Answer made =
+          admin_.request(http::verb::put, "/api/v1/races/" + candidate, race_definition());
+      if (made.status != 201 && made.status != 200) {
+        throw std::runtime_error("PUT /api/v1/races/" + candidate + ": " + made.body);
+      }
+      if (via_admin.request(http::verb::get, "/api/v1/races/" + candidate).status == 200) {
+        id = candidate;
+      } else {
+        delete_race(candidate);
+      }
+    }
+    if (id.empty()) throw std::runtime_error("the balancer sends none of 64 ids to this daemon");
+    RaceLoop loop(track_, id);
+    HttpClient direct(e_), balanced(via);
+    const std::string target = "/api/v1/races/" + id + "/plan";
+    std::vector<double> rt[2], overhead[2], solve[2];
+    std::map<std::string, int> errors;
+    for (int k = 0; k < 2 * (o_.warmup + o_.requests); ++k) {
+      const int path = k % 2;  // 0: the daemon, 1: the balancer
+      const std::string body = loop.request().dump();
+      const auto t0 = Clock::now();
+      const Answer a = (path == 0 ? direct : balanced).request(http::verb::post, target, body);
+      const double ms = ms_since(t0);
+      if (a.status != 200) {
+        ++errors[(path == 0 ? "direct " : "via ") + std::to_string(a.status)];
+        continue;
+      }
+      std::string plan_status;
+      const double solve_ms = loop.advance(Json::parse(a.body), &plan_status);
+      if (k < 2 * o_.warmup) continue;
+      rt[path].push_back(ms);
+      solve[path].push_back(solve_ms);
+      overhead[path].push_back(ms - solve_ms);
+    }
+    delete_race(id);
+    auto part = [&](int p) {
+      return OJson{{"round_trip_ms", summary(rt[p])},
+                   {"overhead_ms", summary(overhead[p])},
+                   {"solve_ms", summary(solve[p])}};
+    };
+    OJson out = {{"race_id", id},
+                 {"requests_each", o_.requests},
+                 {"warmup_each", o_.warmup},
+                 {"direct", part(0)},
+                 {"via", part(1)},
+                 {"errors", errors}};
+    const auto median = [](const OJson& j) { return j.value("median", 0.0); };
+    out["added_ms"] = {
+        {"round_trip_median",
+         round3(median(out["via"]["round_trip_ms"]) - median(out["direct"]["round_trip_ms"]))},
+        {"overhead_median",
+         round3(median(out["via"]["overhead_ms"]) - median(out["direct"]["overhead_ms"]))},
+        {"overhead_p90", round3(out["via"]["overhead_ms"].value("p90", 0.0) -
+                                out["direct"]["overhead_ms"].value("p90", 0.0))},
+        // The least of each: the cost without scheduling delays, steadier on a loaded machine.
+        {"overhead_min", round3(out["via"]["overhead_ms"].value("min", 0.0) -
+                                out["direct"]["overhead_ms"].value("min", 0.0))}};
+    std::fprintf(stderr,
+                 "via: overhead median %.3f ms direct, %.3f ms through the balancer (+%.3f)\n",
+                 median(out["direct"]["overhead_ms"]), median(out["via"]["overhead_ms"]),
+                 out["added_ms"].value("overhead_median", 0.0));
+    return out;
+  }
+
   // `races` concurrent closed loops for the duration.
   OJson throughput(int races) {
     std::vector<std::string> ids;
@@ -548,8 +626,8 @@ class Bench {
 int usage(const char* message) {
   std::fprintf(stderr,
                "bench_server: %s\nusage: bench_server [--rapid PATH | --url http://HOST:PORT] "
-               "[--requests N] [--warmup N] [--duration S] [--levels 1,10,100] [--workers N] "
-               "[--json FILE]\n",
+               "[--via http://HOST:PORT] [--requests N] [--warmup N] [--duration S] "
+               "[--levels 1,10,100] [--workers N] [--json FILE]\n",
                message);
   return 2;
 }
@@ -567,6 +645,8 @@ int main(int argc, char** argv) {
       o.rapid = v;
     } else if (a == "--url") {
       o.url = v;
+    } else if (a == "--via") {
+      o.via = v;
     } else if (a == "--requests") {
       o.requests = std::atoi(v.c_str());
     } else if (a == "--warmup") {
@@ -620,25 +700,34 @@ int main(int argc, char** argv) {
     out["scenario"] = {{"track", "hairpin"},
                        {"agents", {"ego: dubins, rapid, v_max 2.4", "opp: dubins, reactive, 2.5"}},
                        {"feedback", "each agent's next planned state; episodes of 100 steps"}};
-    std::fprintf(stderr, "http: %d plans after %d warm-up\n", o.requests, o.warmup);
-    out["http"] = bench.latency(false);
-    std::fprintf(stderr, "ws: %d plans after %d warm-up\n", o.requests, o.warmup);
-    out["ws"] = bench.latency(true);
-    out["transport_floor"] =
-        transport_floor(o.requests, o.warmup, out["http"]["solve_ms"].value("median", 3.0),
-                        out["http"].value("request_bytes", std::size_t{300}),
-                        out["http"].value("answer_bytes", std::size_t{1600}));
-    const double floor_ms =
-        out["transport_floor"]["round_trip_minus_pause_ms"].value("median", 0.0);
-    if (floor_ms > 0) {
-      out["overhead_over_floor"] = {
-          {"http", round3(out["http"]["overhead_ms"].value("median", 0.0) / floor_ms)},
-          {"ws", round3(out["ws"]["overhead_ms"].value("median", 0.0) / floor_ms)}};
-    }
-    out["throughput"] = OJson::array();
-    for (int races : o.levels) {
-      std::fprintf(stderr, "throughput: %d races for %.0f s\n", races, o.duration_s);
-      out["throughput"].push_back(bench.throughput(races));
+    if (!o.via.empty()) {
+      Endpoint via;
+      if (!parse_url(o.via, &via)) throw std::runtime_error("--via wants http://HOST:PORT");
+      std::fprintf(stderr, "via: %d plans each way after %d warm-up, alternating\n", o.requests,
+                   o.warmup);
+      out["via_balancer"] = bench.via_balancer(via);
+      out["via_balancer"]["url"] = o.via;
+    } else {
+      std::fprintf(stderr, "http: %d plans after %d warm-up\n", o.requests, o.warmup);
+      out["http"] = bench.latency(false);
+      std::fprintf(stderr, "ws: %d plans after %d warm-up\n", o.requests, o.warmup);
+      out["ws"] = bench.latency(true);
+      out["transport_floor"] =
+          transport_floor(o.requests, o.warmup, out["http"]["solve_ms"].value("median", 3.0),
+                          out["http"].value("request_bytes", std::size_t{300}),
+                          out["http"].value("answer_bytes", std::size_t{1600}));
+      const double floor_ms =
+          out["transport_floor"]["round_trip_minus_pause_ms"].value("median", 0.0);
+      if (floor_ms > 0) {
+        out["overhead_over_floor"] = {
+            {"http", round3(out["http"]["overhead_ms"].value("median", 0.0) / floor_ms)},
+            {"ws", round3(out["ws"]["overhead_ms"].value("median", 0.0) / floor_ms)}};
+      }
+      out["throughput"] = OJson::array();
+      for (int races : o.levels) {
+        std::fprintf(stderr, "throughput: %d races for %.0f s\n", races, o.duration_s);
+        out["throughput"].push_back(bench.throughput(races));
+      }
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_server: %s\n", e.what());
