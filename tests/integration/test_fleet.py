@@ -342,5 +342,24 @@ class FleetTest(unittest.TestCase):
               f"test {time.monotonic() - t_start:.1f} s", flush=True)
 
 
+@unittest.skipUnless(shutil.which("haproxy"),
+                     "haproxy is not installed (Debian: apt-get install haproxy; "
+                     "scripts/install_deps.sh --tests installs it)")
+class FleetConfigTest(unittest.TestCase):
+    """`haproxy -c` on the file alone (as the test runs it) and after Debian's own haproxy.cfg (as
+    docs/deploy.md installs it: EXTRAOPTS adds a second -f), from another directory: the error
+    files are found beside the config, not in the current directory."""
+
+    def test_config_checks(self) -> None:
+        runs = [["haproxy", "-c", "-f", CONFIG]]
+        debian = "/etc/haproxy/haproxy.cfg"
+        if os.path.exists(debian):
+            runs.append(["haproxy", "-c", "-f", debian, "-f", CONFIG])
+        for cmd in runs:
+            out = subprocess.run(cmd, capture_output=True, text=True, timeout=30, cwd="/")
+            self.assertEqual(out.returncode, 0, f"{' '.join(cmd)}:\n{out.stdout}{out.stderr}")
+            self.assertNotIn("ALERT", out.stdout + out.stderr)
+
+
 if __name__ == "__main__":
     unittest.main()
