@@ -388,6 +388,24 @@ class PutRaceTest(DaemonTestCase):
         self.assertEqual((status, json.loads(payload)["error"]["code"]), (400, "malformed_json"))
 
 
+class PutRaceFullDaemonTest(DaemonTestCase):
+    """A repeated PUT on a daemon at max_races is still a 200: the id is looked up before the
+    count; a new id is the usual 422."""
+
+    config = {"limits": {"max_races": 1}}
+    daemon_args = ("--demo", "off")
+
+    def test_repeat_on_a_full_daemon(self):
+        definition = json.dumps({"track": "hairpin", "agents": AGENTS})
+        for want in (201, 200, 200):
+            status, _, payload = self.client.request_raw("PUT", "/api/v1/races/only", definition,
+                                                         "application/json")
+            self.assertEqual(status, want, payload[:300])
+        status, _, payload = self.client.request_raw("PUT", "/api/v1/races/another", definition,
+                                                     "application/json")
+        self.assertEqual((status, json.loads(payload)["error"]["code"]), (422, "out_of_range"))
+
+
 class MediaTypeParametersTest(DaemonTestCase):
     """Content-Type with parameters (charset) is the same media type."""
 
