@@ -14,7 +14,9 @@ Runs whose JSON exists are not run again (--force re-runs them). docs/sweep.md h
 
 Protocols (as in the README's tables): T1 RAPID vs SE-IBR (Dubins, hairpin, 2.4 / 2.5 m/s),
 T1r RAPID vs reactive MPC (same), T3 RAPID vs reactive MPC (quadrotor, hairpin, 1.5 / 1.8),
-T4 RAPID vs two reactive MPC (quadrotor, narrow, 1.5 / 1.65 / 1.8).
+T1k RAPID vs reactive MPC (Dubins, kidney), T4 RAPID vs two reactive MPC (quadrotor, narrow,
+1.5 / 1.65 / 1.8). --rule prints, per configuration, the defaults rule's figures (docs/sweep.md):
+ego wins summed over the seeds and protocols, then ego-caused collisions, then ego off-track steps.
 """
 import argparse
 import json
@@ -40,6 +42,10 @@ GRID = {
     "sm0.2": ["--safety-margin", "0.2"],
     "dmin0.4": OLD_MARGIN + ["--d-min", "0.4"],
     "H8": OLD_MARGIN + ["--horizon", "8"],
+    # Equilibrium selection (docs/equilibrium.md), around the defaults of 2026-12 (margin 0.2).
+    "eq_pot": ["--equilibrium", "potential"],
+    "eq_best2": ["--equilibrium", "ego_best", "--equilibrium-starts", "2"],
+    "eq_best3": ["--equilibrium", "ego_best", "--equilibrium-starts", "3"],
 }
 
 PROTOCOLS = {
@@ -47,6 +53,7 @@ PROTOCOLS = {
     "T1r": ["--track", "hairpin", "--ego", "rapid", "--opponent", "reactive"],
     "T3": ["--track", "hairpin", "--model", "quadrotor", "--ego", "rapid", "--opponent",
            "reactive"],
+    "T1k": ["--track", "tests/data/kidney.csv", "--ego", "rapid", "--opponent", "reactive"],
     "T4": ["--agents", "3", "--model", "quadrotor", "--ego", "rapid", "--opponent", "reactive"],
 }
 
@@ -90,6 +97,8 @@ def table(args, names):
         head += ["T1 wins", "T1 ovt / def", "T1 coll (ego-caused)", "T1 ego off"]
     if "T1r" in protos:
         head += ["T1r ovt / def", "T1r coll (ego-caused)"]
+    if "T1k" in protos:
+        head += ["T1k ovt / def", "T1k coll (ego-caused)"]
     if "T3" in protos:
         head += ["T3 ovt / def", "T3 coll (ego-caused)"]
     if "T4" in protos:
@@ -100,7 +109,7 @@ def table(args, names):
         cells = [name, " ".join(GRID[name])]
         for proto in protos:
             t = pooled(args, name, proto)
-            width = {"T1": 4, "T1r": 2, "T3": 2, "T4": 2}[proto]
+            width = {"T1": 4, "T1r": 2, "T1k": 2, "T3": 2, "T4": 2}[proto]
             if not t:
                 cells += ["-"] * width
                 continue
@@ -118,6 +127,23 @@ def table(args, names):
         print("| " + " | ".join(cells) + " |")
 
 
+def rule(args, names):
+    """The defaults rule: most ego wins, then fewest ego-caused collisions, then off-track steps."""
+    rows = []
+    for name in names:
+        totals = [pooled(args, name, proto) for proto in args.protocols.split(",")]
+        if any(t is None for t in totals):
+            continue
+        rows.append((name, sum(t["ego_wins"] for t in totals),
+                     sum(t["ego_collisions_caused"] for t in totals),
+                     sum(t["ego_offtrack_steps"] for t in totals)))
+    rows.sort(key=lambda r: (-r[1], r[2], r[3]))
+    print("| config | ego wins | ego-caused collisions | ego off-track steps |")
+    print("| --- | --- | --- | --- |")
+    for r in rows:
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rapid", default="build/release/apps/rapid/rapid")
@@ -130,6 +156,7 @@ def main():
     ap.add_argument("--protocols", default="T1,T1r,T3,T4")
     ap.add_argument("--table", action="store_true", help="only print the table")
     ap.add_argument("--force", action="store_true", help="re-run existing results")
+    ap.add_argument("--rule", action="store_true", help="also print the defaults rule's ranking")
     args = ap.parse_args()
     args.seeds = [int(s) for s in args.seeds.split(",")]
     if 7 in args.seeds:
@@ -145,6 +172,9 @@ def main():
                 for seed in args.seeds:
                     run(args, name, GRID[name], proto, seed)
     table(args, names)
+    if args.rule:
+        print()
+        rule(args, names)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ add_library(rapid_solver
   src/reactive_planner.cpp
   src/seibr_planner.cpp
   src/certificate.cpp
+  src/equilibrium_selection.cpp
   src/planner.cpp
 )
 add_library(rapid::solver ALIAS rapid_solver)

@@ -27,6 +27,8 @@ std::string flag_for_field(const std::string& field) {
       {"active_threshold_m2", "--active-threshold-m2"},
       {"max_iterations", "--max-iterations"},
       {"solver", "--solver"},
+      {"equilibrium", "--equilibrium"},
+      {"equilibrium_starts", "--equilibrium-starts"},
       {"v_max", "--vmax"},
       {"max_steps", "--max-steps"},
       {"grid", "--grid-gap/--grid-lateral/--grid-speed/--jitter"},
@@ -185,6 +187,21 @@ void add_planner_flags(CLI::App& command, solver::PlannerOptions& o, bool solver
                   "Algorithm 1: threshold D on the mean squared distance [m^2]")
       ->capture_default_str();
   command.add_option("--max-iterations", o.max_iterations, "Iteration cap per solve")
+      ->capture_default_str();
+  command.add_option_function<std::string>(
+      "--equilibrium",
+      [&o](const std::string& text) {
+        if (!solver::parse_equilibrium_selection(text, &o.equilibrium)) {
+          throw CLI::ValidationError(
+              "--equilibrium", "unknown equilibrium selection '" + text +
+                                   "' (known: " + solver::equilibrium_selection_names() + ")");
+        }
+      },
+      "RAPID's equilibrium selection: " + solver::equilibrium_selection_names() + " (default " +
+          solver::to_string(o.equilibrium) + "; docs/equilibrium.md)");
+  command
+      .add_option("--equilibrium-starts", o.equilibrium_starts,
+                  "ego_best: starts of the hard potential problem (1-3: warm, hold_line, cold)")
       ->capture_default_str();
 }
 

@@ -29,6 +29,12 @@ Json planner_options_schema() {
   props["solver"]["default"] = solver::to_string(solver::PlannerOptions{}.solver);
   props["solver"]["description"] =
       "NLP solver of every solve (plan, soft retry, SE-IBR rounds, certificate); docs/api.md";
+  Json selections = Json::array();
+  for (solver::EquilibriumSelection e : solver::kEquilibriumSelections)
+    selections.push_back(solver::to_string(e));
+  props["equilibrium"]["enum"] = selections;
+  props["equilibrium"]["description"] =
+      "RAPID's equilibrium selection (docs/equilibrium.md); equilibrium_starts: 1 to 3";
   return {{"type", "object"}, {"additionalProperties", false}, {"properties", props}};
 }
 
@@ -123,7 +129,12 @@ Json schemas() {
           {"iterations", {{"type", "integer"}}},
           {"progress", {{"type", "object"}}},
           {"plans", {{"type", "object"}, {"additionalProperties", trajectory}}},
-          {"nash_gap", {{"type", "object"}}}}}}},
+          {"nash_gap", {{"type", "object"}}},
+          {"equilibrium",
+           {{"type", "object"},
+            {"description",
+             "RAPID with planner.equilibrium ego_best: chosen start (none, warm, hold_line, "
+             "cold), candidates kept, selection_ms, candidates; docs/api.md"}}}}}}},
       {"SimulateRequest",
        {{"type", "object"},
         {"required", {"action"}},

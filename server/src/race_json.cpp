@@ -385,6 +385,23 @@ Json plan_result_json(const solver::PlanResult& result, const RaceDef& race, dou
               {"plan_violation", number_or_null(result.plan_violation)},
               {"progress", std::move(progress)},
               {"plans", std::move(plans)}};
+  if (result.equilibrium) {
+    const auto& e = *result.equilibrium;
+    Json candidates = Json::array();
+    for (const auto& c : e.candidates) {
+      candidates.push_back({{"start", solver::to_string(c.start)},
+                            {"converged", c.converged},
+                            {"certified", c.certified},
+                            {"kept", c.kept},
+                            {"potential", number_or_null(c.potential)},
+                            {"ego_cost", number_or_null(c.ego_cost)},
+                            {"nash_gap_warm", number_or_null(c.nash_gap_warm)}});
+    }
+    out["equilibrium"] = {{"chosen", solver::to_string(e.chosen)},
+                          {"kept", e.kept},
+                          {"selection_ms", e.ms},
+                          {"candidates", std::move(candidates)}};
+  }
   if (result.certificate) {
     const auto& c = *result.certificate;
     Json per_agent = Json::object(), details = Json::array();

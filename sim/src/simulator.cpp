@@ -27,6 +27,8 @@ SimStep blank_step(double time, const std::vector<Eigen::VectorXd>& states) {
   s.solve_ms.assign(n, kNaN);
   s.plan_status.assign(n, "");
   s.iterations.assign(n, -1);
+  s.equilibrium.assign(n, std::nullopt);
+  s.selection_ms.assign(n, kNaN);
   s.ego_plans.assign(n, std::nullopt);
   return s;
 }
@@ -322,6 +324,18 @@ Result<SimStepReport> SimSession::step() {
       report.alpha[i] = p.alpha;
       report.fallback_reason[i] = to_string(p.reason);
       agent.solve_ms_samples.push_back(p.solve_ms);
+      if (p.equilibrium) {
+        const EquilibriumStart chosen = p.equilibrium->chosen;
+        record.equilibrium[i] = chosen;
+        record.selection_ms[i] = p.equilibrium->ms;
+        ++agent.selections;
+        ++agent.chosen_starts[static_cast<int>(chosen)];
+        agent.selection_ms_samples.push_back(p.equilibrium->ms);
+        if (!partial_.log.empty()) {
+          const auto& before = partial_.log.back().equilibrium[i];
+          if (before && *before != chosen) ++agent.selection_switches;
+        }
+      }
       fallback = p.fallback;
       usable = usable_first_control(p, i, model.nu());
       if (usable) u = p.plans[i]->controls.front();

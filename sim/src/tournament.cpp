@@ -256,6 +256,10 @@ void record_outcome(const SimResult& r, double dt, RaceRecord* record) {
   record->offtrack_steps.clear();
   record->clamped_controls.clear();
   record->solve_ms.clear();
+  record->selections.clear();
+  record->selection_switches.clear();
+  record->chosen_starts.clear();
+  record->selection_ms.clear();
   record->collisions.clear();
   for (const AgentReport& a : r.agents) {
     record->finish_time.push_back(a.finish_time);
@@ -264,6 +268,10 @@ void record_outcome(const SimResult& r, double dt, RaceRecord* record) {
     record->offtrack_steps.push_back(a.offtrack_steps);
     record->clamped_controls.push_back(a.clamped_controls);
     record->solve_ms.push_back(a.solve_ms_samples);
+    record->selections.push_back(a.selections);
+    record->selection_switches.push_back(a.selection_switches);
+    record->chosen_starts.push_back(a.chosen_starts);
+    record->selection_ms.push_back(a.selection_ms_samples);
   }
   const int last = static_cast<int>(r.log.size()) - 1;
   // The latest event of each pair (step, culprit): a contact that goes on inherits its cause.
@@ -301,7 +309,7 @@ TournamentResult summarize_tournament(const TournamentOptions& options,
   t.options = options;
   t.starts = static_cast<int>(races.size());
   t.ego_first_by_start.assign(options.agents, {0, 0});
-  std::vector<double> ego_ms, opponent_ms;
+  std::vector<double> ego_ms, opponent_ms, selection_ms;
   for (const RaceRecord& r : races) {
     const bool won = r.winner && *r.winner == r.ego;
     if (won) ++t.ego_wins;
@@ -338,10 +346,17 @@ TournamentResult summarize_tournament(const TournamentOptions& options,
       t.clamped_controls += r.clamped_controls[i];
       auto& pool = ego ? ego_ms : opponent_ms;
       pool.insert(pool.end(), r.solve_ms[i].begin(), r.solve_ms[i].end());
+      if (ego && i < static_cast<int>(r.selections.size())) {
+        t.ego_selections += r.selections[i];
+        t.ego_selection_switches += r.selection_switches[i];
+        for (int k = 0; k < 4; ++k) t.ego_chosen_starts[k] += r.chosen_starts[i][k];
+        selection_ms.insert(selection_ms.end(), r.selection_ms[i].begin(), r.selection_ms[i].end());
+      }
     }
   }
   t.ego_solve_ms = summarize(std::move(ego_ms));
   t.opponent_solve_ms = summarize(std::move(opponent_ms));
+  t.ego_selection_ms = summarize(std::move(selection_ms));
   t.races = std::move(races);
   return t;
 }

@@ -31,6 +31,33 @@ std::string solver_kind_names() {
   return out;
 }
 
+const char* to_string(EquilibriumSelection selection) {
+  switch (selection) {
+    case EquilibriumSelection::potential:
+      return "potential";
+    case EquilibriumSelection::ego_best:
+      return "ego_best";
+  }
+  return "unknown";
+}
+
+bool parse_equilibrium_selection(const std::string& text, EquilibriumSelection* out) {
+  for (EquilibriumSelection e : kEquilibriumSelections) {
+    if (text == to_string(e)) {
+      *out = e;
+      return true;
+    }
+  }
+  return false;
+}
+
+std::string equilibrium_selection_names() {
+  std::string out;
+  for (EquilibriumSelection e : kEquilibriumSelections)
+    out += (out.empty() ? "" : ", ") + std::string(to_string(e));
+  return out;
+}
+
 std::vector<Error> PlannerOptions::validate() const {
   std::vector<Error> errors;
   auto check = [&](bool ok, const char* field, const char* what) {
@@ -65,6 +92,11 @@ std::vector<Error> PlannerOptions::validate() const {
         "must be >= 0 m");
   check(finite(collision_prune_margin) && collision_prune_margin >= 0, "collision_prune_margin",
         "must be >= 0 m");
+  check(equilibrium == EquilibriumSelection::potential ||
+            equilibrium == EquilibriumSelection::ego_best,
+        "equilibrium", ("must be one of " + equilibrium_selection_names()).c_str());
+  check(equilibrium_starts >= 1 && equilibrium_starts <= kMaxEquilibriumStarts,
+        "equilibrium_starts", "must be in [1, 3] (warm, hold_line, cold)");
   return errors;
 }
 

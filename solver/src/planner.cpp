@@ -45,6 +45,20 @@ const char* to_string(PlanStatus status) {
   return "unknown";
 }
 
+const char* to_string(EquilibriumStart start) {
+  switch (start) {
+    case EquilibriumStart::none:
+      return "none";
+    case EquilibriumStart::warm:
+      return "warm";
+    case EquilibriumStart::hold_line:
+      return "hold_line";
+    case EquilibriumStart::cold:
+      return "cold";
+  }
+  return "unknown";
+}
+
 const char* to_string(FallbackReason reason) {
   switch (reason) {
     case FallbackReason::none:
@@ -318,9 +332,14 @@ PlannerBase::Solved PlannerBase::solve_problem(OcpProblem& problem, const OcpSol
 
 PlannerBase::StepSolve PlannerBase::solve_step(const PlanRequest& request,
                                                const SolveSettings& base) {
-  const PlannerOptions& opt = setup_.options;
   StepSolve step;
   step.built = build(request);
+  solve_built(step, base);
+  return step;
+}
+
+void PlannerBase::solve_built(StepSolve& step, const SolveSettings& base) {
+  const PlannerOptions& opt = setup_.options;
   Built& built = step.built;
   built.problem.track = setup_.track.get();
   const bool warm = opt.warm_start && warm_.has_value();
@@ -336,6 +355,7 @@ PlannerBase::StepSolve PlannerBase::solve_step(const PlanRequest& request,
   step.plans.assign(setup_.agents.size(), std::nullopt);
   if (solved.usable) {
     const OcpSolution& sol = solved.tnlp->solution();
+    step.objective = solved.tnlp->objective();
     for (const auto& part : sol.agents) step.plans[part.id] = Trajectory{part.x, part.u};
     warm_ = sol;
     step.solution = sol;
@@ -348,7 +368,6 @@ PlannerBase::StepSolve PlannerBase::solve_step(const PlanRequest& request,
   } else {
     warm_.reset();  // a failed iterate is a poor start: the next solve is cold
   }
-  return step;
 }
 
 Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
@@ -379,6 +398,7 @@ Result<PlanResult> PlannerBase::plan(const PlanRequest& request) {
   result.converged_rounds = step.converged_rounds;
   result.constraint_violation = step.report.constraint_violation;
   result.plans = step.plans;
+  result.equilibrium = std::move(step.equilibrium);
   result.progress.assign(setup_.agents.size(), std::nullopt);
   for (size_t i = 0; i < setup_.agents.size(); ++i) {
     if (!s_[i]) continue;

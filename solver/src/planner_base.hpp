@@ -51,9 +51,14 @@ class PlannerBase : public Planner {
     bool retried = false;
     int rounds = 1;
     bool converged_rounds = true;
+    double objective = 0;  // of the solve whose plan is used (RAPID: the potential P)
+    std::optional<EquilibriumChoice> equilibrium;  // RAPID's selection, when it ran
   };
-  // Default: build() one problem, warm start from the previous solution, solve_problem().
+  // Default: build() one problem, then solve_built().
   virtual StepSolve solve_step(const PlanRequest& request, const SolveSettings& settings);
+  // Solves step.built's problem warm started from the previous solution (solve_problem()); a
+  // usable solution becomes the next warm start.
+  void solve_built(StepSolve& step, const SolveSettings& settings);
 
   // Solves `problem` from `start`; when the snapshot violates a constraint (relaxed_start) or
   // the nominal solve fails, the soft problem (slacks on track rows, and on collision rows unless

@@ -100,6 +100,8 @@ json to_json(const RaceDefinition& d) {
   put(p, "seibr_neighbourhood", o.seibr_neighbourhood);
   put(p, "seibr_tolerance", o.seibr_tolerance);
   put(p, "warm_start", o.warm_start);
+  put(p, "equilibrium", o.equilibrium);
+  put(p, "equilibrium_starts", o.equilibrium_starts);
   if (!p.empty()) j["planner"] = std::move(p);
   json s = json::object();
   put(s, "max_steps", d.simulation.max_steps);
@@ -207,6 +209,8 @@ RaceDefinition definition_from(const json& j) {
     get(p, "seibr_neighbourhood", &o.seibr_neighbourhood);
     get(p, "seibr_tolerance", &o.seibr_tolerance);
     get(p, "warm_start", &o.warm_start);
+    get(p, "equilibrium", &o.equilibrium);
+    get(p, "equilibrium_starts", &o.equilibrium_starts);
   }
   if (auto it = j.find("simulation"); it != j.end()) {
     get(*it, "max_steps", &d.simulation.max_steps);
@@ -258,6 +262,13 @@ PlanResponse plan_from(const json& j) {
     g.certified = value_or(*it, "certified", false);
     if (it->contains("per_agent")) g.per_agent = number_map((*it)["per_agent"]);
     r.nash_gap = std::move(g);
+  }
+  if (auto it = j.find("equilibrium"); it != j.end() && it->is_object()) {
+    EquilibriumChoice e;
+    e.chosen = value_or<std::string>(*it, "chosen", "");
+    e.kept = value_or(*it, "kept", 0);
+    e.selection_ms = value_or(*it, "selection_ms", 0.0);
+    r.equilibrium = std::move(e);
   }
   return r;
 }

@@ -14,7 +14,7 @@ using solver::PlannerOptions;
 struct Field {
   const char* name;
   std::variant<int PlannerOptions::*, double PlannerOptions::*, bool PlannerOptions::*,
-               solver::SolverKind PlannerOptions::*>
+               solver::SolverKind PlannerOptions::*, solver::EquilibriumSelection PlannerOptions::*>
       member;
 };
 
@@ -37,6 +37,8 @@ const Field kFields[] = {
     {"seibr_tolerance", &PlannerOptions::seibr_tolerance},
     {"seibr_alpha_s", &PlannerOptions::seibr_alpha_s},
     {"seibr_neighbourhood", &PlannerOptions::seibr_neighbourhood},
+    {"equilibrium", &PlannerOptions::equilibrium},
+    {"equilibrium_starts", &PlannerOptions::equilibrium_starts},
 };
 
 template <class... F>
@@ -52,6 +54,9 @@ nlohmann::json planner_options_json(const PlannerOptions& o) {
   nlohmann::json out = nlohmann::json::object();
   for (const Field& f : kFields) {
     std::visit(Overload{[&](solver::SolverKind PlannerOptions::*m) {
+                          out[f.name] = solver::to_string(o.*m);
+                        },
+                        [&](solver::EquilibriumSelection PlannerOptions::*m) {
                           out[f.name] = solver::to_string(o.*m);
                         },
                         [&](auto m) { out[f.name] = o.*m; }},
@@ -86,6 +91,15 @@ std::optional<JsonError> read_planner_options(const nlohmann::json& object, cons
                             r.fail(JsonFault::out_of_range,
                                    "unknown solver '" + *v +
                                        "' (known: " + solver::solver_kind_names() + ")",
+                                   r.field(f.name));
+                          }
+                        },
+                        [&](solver::EquilibriumSelection PlannerOptions::*m) {
+                          auto v = r.string(f.name);
+                          if (v && !solver::parse_equilibrium_selection(*v, &(o->*m))) {
+                            r.fail(JsonFault::out_of_range,
+                                   "unknown equilibrium selection '" + *v +
+                                       "' (known: " + solver::equilibrium_selection_names() + ")",
                                    r.field(f.name));
                           }
                         }},

@@ -1,5 +1,6 @@
 #include "rapid/io/tournament_json.hpp"
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -62,7 +63,10 @@ json race_json(const sim::RaceRecord& r) {
               {"clamped_controls", r.clamped_controls},
               {"steps", r.steps},
               {"stalled", r.stalled},
-              {"solve_ms", solve}};
+              {"solve_ms", solve},
+              {"selections", r.selections},
+              {"selection_switches", r.selection_switches},
+              {"chosen_starts", r.chosen_starts}};
 }
 
 Eigen::VectorXd vector_from(const json& j) {
@@ -111,6 +115,10 @@ sim::RaceRecord record_from(const json& j) {
   r.steps = j.at("steps").get<int>();
   r.stalled = j.at("stalled").get<bool>();
   r.solve_ms = j.at("solve_ms_samples").get<std::vector<std::vector<double>>>();
+  r.selections = j.at("selections").get<std::vector<int>>();
+  r.selection_switches = j.at("selection_switches").get<std::vector<int>>();
+  r.chosen_starts = j.at("chosen_starts").get<std::vector<std::array<int, 4>>>();
+  r.selection_ms = j.at("selection_ms_samples").get<std::vector<std::vector<double>>>();
   return r;
 }
 
@@ -121,6 +129,7 @@ std::string race_records_json(const std::vector<sim::RaceRecord>& records) {
   for (const auto& r : records) {
     json j = race_json(r);
     j["solve_ms_samples"] = r.solve_ms;
+    j["selection_ms_samples"] = r.selection_ms;
     out.push_back(std::move(j));
   }
   return out.dump();
@@ -221,6 +230,22 @@ solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
   return o;
 }
 
+namespace {
+
+// The ego's equilibrium selection over the tournament: executed starts by kind, switches.
+json equilibrium_json(const sim::TournamentResult& t) {
+  json chosen = json::object();
+  for (auto kind : {solver::EquilibriumStart::none, solver::EquilibriumStart::warm,
+                    solver::EquilibriumStart::hold_line, solver::EquilibriumStart::cold})
+    chosen[solver::to_string(kind)] = t.ego_chosen_starts[static_cast<int>(kind)];
+  return json{{"ego_selections", t.ego_selections},
+              {"ego_chosen", chosen},
+              {"ego_switches", t.ego_selection_switches},
+              {"ego_selection_ms", summary_json(t.ego_selection_ms)}};
+}
+
+}  // namespace
+
 std::string tournament_json(const solver::Track& track, const sim::TournamentResult& t,
                             const TournamentJsonOptions& options) {
   const sim::TournamentOptions& o = t.options;
@@ -270,7 +295,8 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
       {"opponent_failed_plans", t.opponent_failed_plans},
       {"clamped_controls", t.clamped_controls},
       {"solve_ms",
-       {{"ego", summary_json(t.ego_solve_ms)}, {"opponent", summary_json(t.opponent_solve_ms)}}}};
+       {{"ego", summary_json(t.ego_solve_ms)}, {"opponent", summary_json(t.opponent_solve_ms)}}},
+      {"equilibrium", equilibrium_json(t)}};
   if (options.include_machine) {
     out["machine"] = {{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
                       {"jobs", options.jobs},

@@ -5,6 +5,7 @@
 // held at its crossing state and leaves the other agents' problems. SimSession runs a race one
 // step at a time (a live race: pause, single step, reset, stop); Simulator::run() loops over one.
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -83,6 +84,10 @@ struct SimStep {
   std::vector<std::string> plan_status;  // per agent ("" if it did not plan, "error"
                                          // if plan() returned an Error)
   std::vector<int> iterations;           // per agent, PlanResult::iterations (-1: none)
+  // Per agent, RAPID's equilibrium selection (PlanResult::equilibrium): the start it executed
+  // (none: today's plan) and the selection's wall time; nullopt / NaN when no selection ran.
+  std::vector<std::optional<solver::EquilibriumStart>> equilibrium;
+  std::vector<double> selection_ms;
   std::vector<std::optional<solver::Trajectory>>
       ego_plans;  // each agent's own planned trajectory (if recorded)
 };
@@ -110,6 +115,13 @@ struct AgentReport {
   int clamped_controls = 0;
   Summary solve_ms;
   std::vector<double> solve_ms_samples;
+  // RAPID's equilibrium selection: plans it ran in, how many executed each start (indexed by
+  // EquilibriumStart: none, warm, hold_line, cold), and switches (consecutive plans of this agent
+  // whose executed start differs, none counting as one kind).
+  int selections = 0;
+  std::array<int, 4> chosen_starts{};
+  int selection_switches = 0;
+  std::vector<double> selection_ms_samples;
   double final_progress = 0;  // unwrapped s at the end [m]
 };
 

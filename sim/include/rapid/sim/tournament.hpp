@@ -37,6 +37,7 @@
 // the culprit of the pair's previous event when that is at most kBlameContactGap steps earlier,
 // else it is shared (a follower driving on behind a leader it is separating from is not blamed).
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -139,6 +140,12 @@ struct RaceRecord {
   bool stalled = false;
   // Solve times [ms] of every plan() call, per agent (not compared by the determinism tests).
   std::vector<std::vector<double>> solve_ms;
+  // RAPID's equilibrium selection, per agent (AgentReport's fields): plans it ran in, executed
+  // starts by EquilibriumStart, switches between them step to step, its wall times [ms] (the
+  // times are not compared by the determinism tests).
+  std::vector<int> selections, selection_switches;
+  std::vector<std::array<int, 4>> chosen_starts;
+  std::vector<std::vector<double>> selection_ms;
 };
 
 struct TournamentResult {
@@ -165,6 +172,12 @@ struct TournamentResult {
   int clamped_controls = 0;  // all agents (a planner bug signal)
   int stalled = 0;
   Summary ego_solve_ms, opponent_solve_ms;  // every plan() call, all races
+  // The ego's equilibrium selection (RAPID, equilibrium ego_best), all races: plans it ran in,
+  // executed starts (none, warm, hold_line, cold), switches of the executed start step to step.
+  int ego_selections = 0;
+  std::array<int, 4> ego_chosen_starts{};
+  int ego_selection_switches = 0;
+  Summary ego_selection_ms;
 };
 
 // Called after each race finishes with (races done, total).

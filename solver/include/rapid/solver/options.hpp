@@ -26,6 +26,22 @@ constexpr bool thread_safe(SolverKind kind) {
   return kind == SolverKind::ipm;
 }
 
+// How RAPID picks the equilibrium it executes among the local generalized Nash equilibria it finds
+// (docs/equilibrium.md). A local minimiser of the potential P is a local GNE (the paper's
+// Theorem 1); the game usually has several, and the ego may prefer one P does not.
+enum class EquilibriumSelection {
+  potential,  // the paper: one solve of P from the shifted warm start (equilibrium_starts unused)
+  // Solve the hard P from equilibrium_starts starts (the shifted warm start, hold-the-line, cold),
+  // certify each; execute the kept candidate with the lowest J^ego (rapid_planner.cpp).
+  ego_best,
+};
+inline constexpr EquilibriumSelection kEquilibriumSelections[] = {EquilibriumSelection::potential,
+                                                                  EquilibriumSelection::ego_best};
+const char* to_string(EquilibriumSelection selection);
+bool parse_equilibrium_selection(const std::string& text, EquilibriumSelection* out);
+std::string equilibrium_selection_names();       // "potential, ego_best"
+inline constexpr int kMaxEquilibriumStarts = 3;  // warm, hold_line, cold
+
 struct PlannerOptions {
   int horizon = 5;     // T, steps per plan (the paper: 5)
   double dt = 0.1;     // step length [s] (the paper: 0.1)
@@ -82,6 +98,11 @@ struct PlannerOptions {
   // Opponents within this distance of the ego are iterated and enter its sensitivity term;
   // the others are obstacles at constant velocity (the T-RO version's neighbourhood) [m].
   double seibr_neighbourhood = 3.0;
+
+  // RAPID's equilibrium selection (docs/equilibrium.md). The defaults are the sweep's choice by the
+  // rule fixed before seed 7 was run (docs/sweep.md).
+  EquilibriumSelection equilibrium = EquilibriumSelection::potential;
+  int equilibrium_starts = 2;  // ego_best: starts solved, in this order: warm, hold_line, cold
 
   std::vector<Error> validate() const;
 };

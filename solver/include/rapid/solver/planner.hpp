@@ -103,6 +103,34 @@ struct Certificate {
   double nash_gap_cold = 0;  // max over agents of cold_gain
 };
 
+// RAPID's equilibrium selection (PlannerOptions::equilibrium, docs/equilibrium.md): the starts the
+// hard potential problem P is solved from, in this order.
+enum class EquilibriumStart {
+  none,       // no candidate executed: today's plan (selection off, or no candidate kept)
+  warm,       // the shifted warm start (today's solve)
+  hold_line,  // the ego keeps its lateral offset; nearby opponents behind or beside it
+  cold,       // every agent follows the track at full speed
+};
+const char* to_string(EquilibriumStart start);
+
+// One start's candidate: a local GNE when kept.
+struct EquilibriumCandidate {
+  EquilibriumStart start = EquilibriumStart::warm;
+  bool converged = false;  // the hard solve converged with no slack (a soft plan never is one)
+  bool certified = false;  // every best response converged, warm Nash gap <= kNashGapTolerance
+  bool kept = false;       // converged && certified
+  double potential = 0;    // P at the candidate (the joint objective)
+  double ego_cost = 0;     // J^ego at the candidate, as the certificate computes it
+  double nash_gap_warm = 0;
+};
+
+struct EquilibriumChoice {
+  EquilibriumStart chosen = EquilibriumStart::none;
+  int kept = 0;   // candidates kept
+  double ms = 0;  // wall time of the selection: extra starts' solves and every certificate
+  std::vector<EquilibriumCandidate> candidates;  // one per start solved, in start order
+};
+
 struct PlanResult {
   PlanStatus status = PlanStatus::solved;
   FallbackReason reason = FallbackReason::none;
@@ -128,6 +156,8 @@ struct PlanResult {
   std::vector<std::optional<Trajectory>> plans;
   std::vector<std::optional<Progress>> progress;  // every present agent
   std::optional<Certificate> certificate;
+  // RAPID with equilibrium ego_best: what the selection solved and chose (unset otherwise).
+  std::optional<EquilibriumChoice> equilibrium;
 };
 
 class Planner {

@@ -116,7 +116,8 @@ struct AgentSpec {
 
 // Planner options of a race; unset fields take the daemon's defaults (GET /api/v1/info).
 struct PlannerOptions {
-  std::optional<int> horizon, max_iterations, seibr_max_rounds;
+  std::optional<int> horizon, max_iterations, seibr_max_rounds, equilibrium_starts;
+  std::optional<std::string> equilibrium;  // potential | ego_best (RAPID's equilibrium selection)
   std::optional<double> dt, d_min, safety_margin, alpha_active, alpha_inactive, active_threshold_m2,
       deadline_ms, tolerance, collision_prune_margin, seibr_alpha_s, seibr_neighbourhood,
       seibr_tolerance;
@@ -174,6 +175,13 @@ struct NashGap {
   std::map<std::string, double> per_agent;
 };
 
+// RAPID with planner.equilibrium ego_best: what the selection chose.
+struct EquilibriumChoice {
+  std::string chosen;  // none (today's plan) | warm | hold_line | cold
+  int kept = 0;        // candidates kept (converged, certified)
+  double selection_ms = 0;
+};
+
 struct PlanResponse {
   double stamp = 0;
   std::string ego, planner;
@@ -189,6 +197,7 @@ struct PlanResponse {
   std::map<std::string, Progress> progress;
   std::map<std::string, Trajectory> plans;
   std::optional<NashGap> nash_gap;
+  std::optional<EquilibriumChoice> equilibrium;
 };
 
 struct SimulateRequest {
