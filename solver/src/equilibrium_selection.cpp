@@ -57,7 +57,20 @@ OcpSolution hold_line_start(const OcpProblem& problem, int ego_k, double gap, do
   const int T = problem.T;
   const OcpAgent& ego = problem.agents[ego_k];
   const TrackFrame f0 = track.project(ego.x0[0], ego.x0[1], ego.s_hint[0]);
-  const double e0 = f0.e;
+  // The ego's line: its own offset, or the line of the nearest opponent behind it within reach
+  // (it covers that line: the opponent has to go around).
+  double e0 = f0.e;
+  double nearest = near;
+  for (int k = 0; k < static_cast<int>(problem.agents.size()); ++k) {
+    if (k == ego_k) continue;
+    const OcpAgent& a = problem.agents[k];
+    const double d = std::hypot(a.x0[0] - ego.x0[0], a.x0[1] - ego.x0[1]);
+    const TrackFrame fk = track.project(a.x0[0], a.x0[1], a.s_hint[0]);
+    if (fk.s < f0.s && d <= nearest) {
+      nearest = d;
+      e0 = fk.e;
+    }
+  }
   // The ego's progress along its cold guess, re-projected step by step.
   std::vector<double> s_ego(T + 1, f0.s);
   for (int t = 1; t <= T; ++t) {

@@ -22,7 +22,9 @@ inline constexpr double kEgoCostTieTolerance = 1e-3;
 int choose_candidate(const std::vector<EquilibriumCandidate>& candidates);
 
 // Hold-the-line start of `problem` (hints set: s_hint[0] is each agent's progress now): the ego
-// follows the track at its current lateral offset e_0 (the progress of its cold guess); every
+// follows the track (the progress of its cold guess) at a constant lateral offset e_0, its own
+// now, or it covers the line of the nearest opponent behind it within `near` (that opponent's
+// offset now); every
 // opponent that may meet it (within `near` of it now) is placed, at each step, at the safety
 // distance `gap` behind it on that line when the opponent is behind now, else beside it (on the
 // opponent's side, or the other when that is off the track). Others keep their cold guess. A

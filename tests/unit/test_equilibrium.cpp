@@ -304,37 +304,74 @@ TEST_CASE("an overlapping snapshot has no candidate: today's soft plan, chosen n
   CHECK(rp->plans[0]->controls == rq->plans[0]->controls);
 }
 
-TEST_CASE("hold_line_start keeps the ego on its line and the opponent at the gap") {
-  auto track = track_named("oval");
+namespace {
+
+// Two Dubins cars on the oval: the ego at (s0, e_ego), the opponent at (s0 + ds, e_opp).
+OcpProblem duel(const Track& track, const Dynamics& model, double s0, double e_ego, double ds,
+                double e_opp) {
   OcpProblem p;
   p.T = 5;
   p.dt = 0.1;
-  p.track = track.get();
-  auto model = make_dynamics(ModelKind::dubins);
-  const double s0 = 3.0;
-  for (auto [s, e] : {std::pair{s0, 0.2}, std::pair{s0 - 0.8, -0.1}}) {
+  p.track = &track;
+  for (auto [s, e] : {std::pair{s0, e_ego}, std::pair{s0 + ds, e_opp}}) {
     OcpAgent a;
     a.id = static_cast<int>(p.agents.size());
-    a.model = model.get();
+    a.model = &model;
     a.limits = default_limits(ModelKind::dubins);
-    a.x0 = car(*track, s, e, 2.0);
+    a.x0 = car(track, s, e, 2.0);
     a.s_hint.assign(p.T + 1, s);
     p.agents.push_back(a);
   }
-  const double gap = 0.5;
-  const OcpSolution start = hold_line_start(p, 0, gap, 3.0);
-  REQUIRE(start.agents.size() == 2);
-  double s = s0;
-  for (int t = 1; t <= p.T; ++t) {
-    CAPTURE(t);
-    const auto& xe = start.agents[0].x[t];
-    const auto& xo = start.agents[1].x[t];
-    const TrackFrame fe = track->project(xe[0], xe[1], s);
-    s = fe.s;
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("hold_line_start: the ego covers the line of an opponent behind, keeps its own else") {
+  auto track = track_named("oval");
+  auto model = make_dynamics(ModelKind::dubins);
+  const double s0 = 3.0, gap = 0.5;
+  SUBCASE("opponent behind: the ego takes its line, the opponent waits behind at the gap") {
+    const OcpProblem p = duel(*track, *model, s0, 0.2, -0.8, -0.1);
+    const OcpSolution start = hold_line_start(p, 0, gap, 3.0);
+    REQUIRE(start.agents.size() == 2);
+    double s = s0;
+    for (int t = 1; t <= p.T; ++t) {
+      CAPTURE(t);
+      const auto& xe = start.agents[0].x[t];
+      const auto& xo = start.agents[1].x[t];
+      const TrackFrame fe = track->project(xe[0], xe[1], s);
+      s = fe.s;
+      CHECK(fe.e == doctest::Approx(-0.1).epsilon(1e-6));
+      CHECK(xe[3] == doctest::Approx(track->heading(fe.s)).epsilon(1e-9));
+      const TrackFrame fo = track->project(xo[0], xo[1], s - gap);
+      CHECK(fo.e == doctest::Approx(-0.1).epsilon(1e-6));
+      CHECK(fo.s == doctest::Approx(fe.s - gap).epsilon(1e-6));
+    }
+  }
+  SUBCASE("opponent ahead: the ego keeps its line, the opponent beside it on its own side") {
+    const OcpProblem p = duel(*track, *model, s0, 0.2, 0.4, -0.1);
+    const OcpSolution start = hold_line_start(p, 0, gap, 3.0);
+    double s = s0;
+    for (int t = 1; t <= p.T; ++t) {
+      CAPTURE(t);
+      const auto& xe = start.agents[0].x[t];
+      const auto& xo = start.agents[1].x[t];
+      const TrackFrame fe = track->project(xe[0], xe[1], s);
+      s = fe.s;
+      CHECK(fe.e == doctest::Approx(0.2).epsilon(1e-6));
+      const TrackFrame fo = track->project(xo[0], xo[1], s);
+      CHECK(fo.s == doctest::Approx(fe.s).epsilon(1e-6));
+      CHECK(fo.e == doctest::Approx(0.2 - gap).epsilon(1e-6));
+    }
+  }
+  SUBCASE("an opponent out of reach keeps its cold guess") {
+    const OcpProblem p = duel(*track, *model, s0, 0.2, -5.0, -0.1);
+    const OcpSolution start = hold_line_start(p, 0, gap, 3.0);
+    const OcpSolution cold = cold_start(p);
+    for (int t = 0; t <= p.T; ++t) CHECK(start.agents[1].x[t] == cold.agents[1].x[t]);
+    const TrackFrame fe = track->project(start.agents[0].x[3][0], start.agents[0].x[3][1], s0);
     CHECK(fe.e == doctest::Approx(0.2).epsilon(1e-6));
-    const TrackFrame fo = track->project(xo[0], xo[1], s - gap);
-    CHECK(fo.e == doctest::Approx(0.2).epsilon(1e-6));  // behind now: behind on the ego's line
-    CHECK(fo.s == doctest::Approx(fe.s - gap).epsilon(1e-6));
   }
 }
 
