@@ -241,6 +241,34 @@ TEST_CASE("plan: a solved plan, keep-alive, and the error cases") {
   client.delete_race(*id);
 }
 
+TEST_CASE("plan: RAPID's equilibrium selection, set in the race definition, reported per plan") {
+  rc::Client client(options());
+  auto def = quad_race();
+  def.planner.equilibrium = "ego_best";
+  def.planner.equilibrium_starts = 3;
+  auto id = client.create_race(def);
+  REQUIRE(id.ok());
+  auto race = client.race(*id);
+  REQUIRE(race.ok());
+  CHECK(race->definition.planner.equilibrium.value_or("") == "ego_best");
+  CHECK(race->definition.planner.equilibrium_starts.value_or(0) == 3);
+  auto plan = client.plan(*id, grid_request(0.5));
+  REQUIRE(plan.ok());
+  REQUIRE(plan->equilibrium.has_value());
+  const std::string& chosen = plan->equilibrium->chosen;
+  CHECK((chosen == "none" || chosen == "warm" || chosen == "hold_line" || chosen == "cold"));
+  CHECK(plan->equilibrium->kept >= 0);
+  CHECK(plan->equilibrium->kept <= 3);
+  CHECK(plan->equilibrium->selection_ms <= plan->solve_ms);
+
+  auto bad = quad_race();
+  bad.planner.equilibrium = "nash";
+  auto refused = client.create_race(bad);
+  REQUIRE(!refused.ok());
+  CHECK(refused.error().field == "planner.equilibrium");
+  client.delete_race(*id);
+}
+
 TEST_CASE("plan: a daemon that does not answer in time is a timeout, then recovers") {
   rc::Client client(options());
   auto id = client.create_race(quad_race());

@@ -102,7 +102,9 @@ TEST_CASE("race definitions: every planner option is read and written back") {
                         {"seibr_max_rounds", 2},
                         {"seibr_tolerance", 0.02},
                         {"seibr_alpha_s", 0.5},
-                        {"seibr_neighbourhood", 4.0}};
+                        {"seibr_neighbourhood", 4.0},
+                        {"equilibrium", "ego_best"},
+                        {"equilibrium_starts", 3}};
   Json body = Json::parse(kTwo);
   body["planner"] = planner;
   auto r = parse_race_def(body, Limits{}, lookup());
@@ -343,4 +345,34 @@ TEST_CASE("error answers: the field's path, and when to retry a refusal") {
   CHECK(header(1000) == "1");
   CHECK(header(1001) == "2");
   CHECK(header(12500) == "13");
+}
+
+TEST_CASE("the plan answer carries RAPID's equilibrium selection when it ran") {
+  auto def = race(kTwo);
+  REQUIRE(def.ok());
+  rapid::solver::PlanResult result;
+  result.plans.assign(def->agents.size(), std::nullopt);
+  result.progress.assign(def->agents.size(), std::nullopt);
+  CHECK_FALSE(plan_result_json(result, *def, 1.0, rapid::solver::PlannerKind::rapid)
+                  .contains("equilibrium"));
+  rapid::solver::EquilibriumChoice e;
+  e.chosen = rapid::solver::EquilibriumStart::hold_line;
+  e.kept = 2;
+  e.ms = 1.5;
+  rapid::solver::EquilibriumCandidate c;
+  c.start = rapid::solver::EquilibriumStart::hold_line;
+  c.converged = c.certified = c.kept = true;
+  c.potential = -2.0;
+  c.ego_cost = -1.0;
+  e.candidates = {c};
+  result.equilibrium = e;
+  const Json j = plan_result_json(result, *def, 1.0, rapid::solver::PlannerKind::rapid);
+  REQUIRE(j.contains("equilibrium"));
+  CHECK(j["equilibrium"]["chosen"] == "hold_line");
+  CHECK(j["equilibrium"]["kept"] == 2);
+  CHECK(j["equilibrium"]["selection_ms"] == 1.5);
+  REQUIRE(j["equilibrium"]["candidates"].size() == 1);
+  CHECK(j["equilibrium"]["candidates"][0]["start"] == "hold_line");
+  CHECK(j["equilibrium"]["candidates"][0]["ego_cost"] == -1.0);
+  CHECK(j["equilibrium"]["candidates"][0]["kept"] == true);
 }

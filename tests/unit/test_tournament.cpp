@@ -487,6 +487,8 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   p.seibr_tolerance = 0.02;
   p.seibr_alpha_s = 1.5;
   p.seibr_neighbourhood = 2.5;
+  p.equilibrium = EquilibriumSelection::ego_best;
+  p.equilibrium_starts = 3;
   StartSampling& s = o.sampling;
   s.leader_s_min = 0.25;
   s.leader_s_max = std::nextafter(1.0, 2.0);
@@ -528,6 +530,8 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(q.seibr_tolerance == p.seibr_tolerance);
   CHECK(q.seibr_alpha_s == p.seibr_alpha_s);
   CHECK(q.seibr_neighbourhood == p.seibr_neighbourhood);
+  CHECK(q.equilibrium == p.equilibrium);
+  CHECK(q.equilibrium_starts == p.equilibrium_starts);
   CHECK(b.sampling.leader_s_min == s.leader_s_min);
   CHECK(b.sampling.leader_s_max == s.leader_s_max);
   CHECK(b.sampling.distance_min == s.distance_min);
@@ -536,7 +540,7 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(b.sampling.speed == s.speed);
   CHECK(b.sampling.max_draws == s.max_draws);
   // The writer writes every key the reader knows: nothing is left at a default by omission.
-  CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 18);
+  CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 20);
 
   // Unset max_steps stays unset; an empty object is the defaults.
   TournamentOptions d;
