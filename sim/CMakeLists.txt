@@ -10,6 +10,7 @@ target_compile_options(rapid_sim_plant PRIVATE -Wall -Wextra -Wno-unused-paramet
 # rapid_sim: the race simulator, tournaments, built-in tracks and race statistics, on the solver.
 add_library(rapid_sim
   src/builtin_tracks.cpp
+  src/race_plant.cpp
   src/simulator.cpp
   src/stats.cpp
   src/tournament.cpp

@@ -105,6 +105,10 @@ void print_table(const std::string& track_label, const sim::TournamentResult& t)
               o.agents, solver::to_string(o.model), t.starts,
               static_cast<unsigned long long>(o.seed));
   std::printf("speed bounds by starting position: %s\n", speeds_text(o.v_max_by_position).c_str());
+  if (o.plant.kind == sim::PlantKind::realistic) {
+    std::printf("plant: realistic (lag %.3f s, mocap noise %.4f m, latency %.3f s, dropout %.3f)\n",
+                o.plant.lag_tau_s, o.plant.noise_std_m, o.plant.latency_s, o.plant.dropout);
+  }
   std::printf("%-20s %20s %9s %9s %9s %6s\n", "", "solve ms mean ± std", "median", "p90", "max",
               "wins");
   auto row = [](const std::string& who, const sim::Summary& s, int wins) {
@@ -387,6 +391,7 @@ void add_tournament_command(CLI::App& app, int* code) {
   t->add_option("--start-speed", o.sampling.speed, "Initial speed (Dubins) [m/s]")
       ->capture_default_str();
   add_planner_flags(*t, o.planner);
+  add_plant_flags(*t, o.plant);
   t->add_option("--json", args->json_path, "Write the totals and per-race records as JSON");
   t->add_flag("--no-races", args->no_races, "Leave the per-race records out of the JSON");
   t->add_option("--race", args->race, "Re-run race K alone (0-based) and print it");

@@ -16,6 +16,13 @@ int usage_error(const std::string& command, const std::string& message) {
   return kExitUsage;
 }
 
+std::string plant_flag(const std::string& name) {
+  std::string flag = "--plant-" + name;
+  for (char& c : flag)
+    if (c == '_') c = '-';
+  return flag;
+}
+
 std::string flag_for_field(const std::string& field) {
   static const std::map<std::string, std::string> flags = {
       {"horizon", "--horizon"},
@@ -32,6 +39,8 @@ std::string flag_for_field(const std::string& field) {
       {"grid", "--grid-gap/--grid-lateral/--grid-speed/--jitter"},
       {"track", "--track"},
   };
+  if (field == "plant") return "--plant";
+  if (field.rfind("plant.", 0) == 0) return plant_flag(field.substr(6));
   // Agent fields come as "agents[i].v_max".
   const auto dot = field.rfind('.');
   const std::string leaf = dot == std::string::npos ? field : field.substr(dot + 1);
@@ -188,6 +197,23 @@ void add_planner_flags(CLI::App& command, solver::PlannerOptions& o, bool solver
       ->capture_default_str();
 }
 
+void add_plant_flags(CLI::App& command, sim::PlantOptions& plant) {
+  command.add_option_function<std::string>(
+      "--plant",
+      [&plant](const std::string& text) {
+        if (!sim::parse_plant_kind(text, &plant.kind)) {
+          throw CLI::ValidationError("--plant",
+                                     "unknown plant '" + text + "' (known: ideal, realistic)");
+        }
+      },
+      "What the planners see and their controls drive: ideal (true states, true dynamics) or "
+      "realistic (quadrotors: seeded noisy, late mocap shared by all; waypoints tracked with a "
+      "lag; default ideal)");
+  for (const sim::PlantNumber& n : sim::kPlantNumbers) {
+    command.add_option(plant_flag(n.name), plant.*n.member, n.help)->capture_default_str();
+  }
+}
+
 void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required, bool solver_flag) {
   auto* track = command.add_option("--track", flags.track,
                                    "Built-in track name (rapid tracks list) or track file (TUM "
@@ -202,6 +228,7 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required, bo
       ->capture_default_str();
   command.add_option("--seed", flags.sim.seed, "Seed of the grid jitter")->capture_default_str();
   add_planner_flags(command, flags.options, /*solver_flag=*/solver_flag);
+  add_plant_flags(command, flags.sim.plant);
   sim::GridOptions& g = flags.sim.grid;
   command.add_option("--grid-gap", g.gap, "Arc length between grid slots [m]")
       ->capture_default_str();
@@ -231,6 +258,7 @@ int make_race(const std::string& command, const RaceFlags& flags,
   if (!track) return usage_error(command, "--track: " + track.error().message);
 
   std::vector<solver::Error> errors = flags.options.validate();
+  for (solver::Error& e : sim::validate(flags.sim.plant)) errors.push_back(std::move(e));
   Race race;
   race.track = std::move(track).value();
   race.options = flags.options;

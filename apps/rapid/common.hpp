@@ -72,6 +72,11 @@ void add_race_flags(CLI::App& command, RaceFlags& flags, bool track_required,
 // --solver when `solver_flag`), defaults shown from `o`.
 void add_planner_flags(CLI::App& command, solver::PlannerOptions& o, bool solver_flag = true);
 
+// --plant ideal|realistic and one --plant-<name> flag per field of sim::kPlantNumbers.
+void add_plant_flags(CLI::App& command, sim::PlantOptions& plant);
+// "--plant-lag-tau-s" for the field "lag_tau_s".
+std::string plant_flag(const std::string& name);
+
 // A race ready for Simulator::create.
 struct Race {
   std::shared_ptr<const solver::Track> track;

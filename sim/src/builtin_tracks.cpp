@@ -86,16 +86,41 @@ TrackSpec hairpin_layout(const std::string& name, double half_width) {
   return spec;
 }
 
+// A motion-capture room's track (the paper's hardware races): a stadium whose outer edges fill
+// 6 x 4 m centred on the origin (the room's centre) at half-width 0.6 m: 2 m straights, turns of
+// 1.4 m radius on the centerline, 12.8 m a lap, starting in the middle of the bottom straight.
+// `lab_narrow` (three drones, as the paper's narrower three-drone track) is the same centerline at
+// half-width 0.45 m.
+TrackSpec lab_layout(const std::string& name, double half_width) {
+  constexpr double kRadius = 1.4, kStraight = 2.0;
+  Turtle t(0.0, -kRadius, 0.0, half_width);
+  t.straight(0.5 * kStraight);
+  t.arc(kRadius, 180);
+  t.straight(kStraight);
+  t.arc(kRadius, 180);
+  t.straight(0.5 * kStraight);
+  TrackSpec spec;
+  spec.name = name;
+  spec.points = std::move(t.points);
+  spec.points.pop_back();  // back at the first point
+  spec.closed = true;
+  spec.start_s = 0.0;
+  spec.laps = 1;
+  return spec;
+}
+
 }  // namespace
 
 std::vector<std::string> builtin_track_names() {
-  return {"oval", "hairpin", "narrow"};
+  return {"oval", "hairpin", "narrow", "lab", "lab_narrow"};
 }
 
 TrackSpec builtin_track_spec(const std::string& name) {
   if (name == "oval") return oval();
   if (name == "hairpin") return hairpin_layout("hairpin", 1.0);
   if (name == "narrow") return hairpin_layout("narrow", 0.75);
+  if (name == "lab") return lab_layout("lab", 0.6);
+  if (name == "lab_narrow") return lab_layout("lab_narrow", 0.45);
   return TrackSpec{};
 }
 

@@ -5,6 +5,19 @@
 
 namespace rapid::sim {
 
+namespace {
+// Draws from the engine itself (its output is fixed by the standard), not through
+// std::normal_distribution (whose algorithm each standard library chooses): a seed gives the same
+// mocap everywhere.
+double unit_open(std::mt19937& rng) {  // in (0, 1)
+  return (static_cast<double>(rng()) + 0.5) * 0x1.0p-32;
+}
+double gaussian(std::mt19937& rng, double std_dev) {  // Box-Muller, one of the pair
+  const double r = std::sqrt(-2.0 * std::log(unit_open(rng)));
+  return std_dev * r * std::cos(2.0 * 3.14159265358979323846 * unit_open(rng));
+}
+}  // namespace
+
 void Plant::add_drone(const std::string& frame, double x, double y, double z) {
   PlantDrone d;
   d.frame = frame;
@@ -39,7 +52,7 @@ void Plant::advance_to(double now) {
   // Integrate in small steps so the lag is the same at any loop rate.
   while (now_ < now - 1e-9) {
     const double dt = std::min(0.005, now - now_);
-    const double a = 1.0 - std::exp(-dt / config_.lag_tau_s);
+    const double a = config_.lag_tau_s > 0 ? 1.0 - std::exp(-dt / config_.lag_tau_s) : 1.0;
     for (auto& [f, d] : drones_) {
       if (!d.motors) continue;
       d.x += a * (d.tx - d.x);
@@ -74,17 +87,15 @@ void Plant::mocap_poses(double now, std::vector<PlantPose>* out) {
       stamp = it->t;
       break;
     }
-  std::normal_distribution<double> noise(0.0, config_.noise_std_m);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
   for (const auto& [f, d] : *seen) {
     if (auto fz = frozen_.find(f); fz != frozen_.end() && fz->second) continue;
-    if (config_.dropout > 0 && u(rng_) < config_.dropout) continue;
+    if (config_.dropout > 0 && unit_open(rng_) < config_.dropout) continue;
     PlantPose p;
     p.frame = f;
     p.stamp = stamp;
-    p.x = d.x + noise(rng_);
-    p.y = d.y + noise(rng_);
-    p.z = d.z + noise(rng_);
+    p.x = d.x + gaussian(rng_, config_.noise_std_m);
+    p.y = d.y + gaussian(rng_, config_.noise_std_m);
+    p.z = d.z + gaussian(rng_, config_.noise_std_m);
     p.yaw = d.yaw;
     out->push_back(p);
   }

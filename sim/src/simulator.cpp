@@ -155,6 +155,17 @@ Result<SimSession> SimSession::create(std::shared_ptr<const Track> track,
     auto errors = validate(agents[i].spec, "agents[" + std::to_string(i) + "].");
     if (!errors.empty()) return errors.front();
   }
+  if (auto errors = validate(sim.plant); !errors.empty()) return errors.front();
+  if (sim.plant.kind == PlantKind::realistic) {
+    for (std::size_t i = 0; i < agents.size(); ++i) {
+      if (agents[i].spec.model != ModelKind::quadrotor) {
+        return make_error(ErrorCode::invalid_argument,
+                          "the realistic plant flies quadrotors (waypoints); agent " +
+                              std::to_string(i) + " is " + to_string(agents[i].spec.model),
+                          "plant");
+      }
+    }
+  }
   if (sim.max_steps && *sim.max_steps < 1) {
     return make_error(ErrorCode::out_of_range, "max_steps must be >= 1", "max_steps");
   }
@@ -226,6 +237,9 @@ void SimSession::reset() {
 
   steps_ = 0;
   states_ = initial_;
+  plant_.reset();
+  if (sim_.plant.kind == PlantKind::realistic)
+    plant_.emplace(sim_.plant, plant_seed(sim_.seed), initial_);
   progress_.assign(n, 0.0);
   frames_.assign(n, TrackFrame{});
   racing_.assign(n, true);
@@ -297,11 +311,14 @@ Result<SimStepReport> SimSession::step() {
   report.step = blank_step(time, states_);
   SimStep& record = report.step;
 
+  // One snapshot for every planner: the true states, or the realistic plant's mocap.
+  if (plant_) record.observed = plant_->observe(time, states_);
+  const std::vector<Eigen::VectorXd>& seen = plant_ ? record.observed : states_;
   PlanRequest request;
   request.stamp = time;
   request.states.resize(n);
   for (int i = 0; i < n; ++i) {
-    if (racing_[i]) request.states[i] = states_[i];
+    if (racing_[i]) request.states[i] = seen[i];
   }
 
   std::vector<Eigen::VectorXd> next = states_;
@@ -338,9 +355,19 @@ Result<SimStepReport> SimSession::step() {
     }
     if (fallback) ++agent.fallbacks;
     if (clamp_control(model.kind(), limits, u)) ++agent.clamped_controls;
-    model.step(states_[i].data(), u.data(), dt, next[i].data());
+    if (plant_) {
+      // The waypoint is the planned next position from where the agent was seen (plan states[1]
+      // up to the clamp), as the hardware adapter sends it; the drone's lag does the rest.
+      Eigen::VectorXd waypoint(model.nx());
+      model.step(seen[i].data(), u.data(), dt, waypoint.data());
+      plant_->command(i, waypoint.head<3>());
+    } else {
+      model.step(states_[i].data(), u.data(), dt, next[i].data());
+    }
     record.controls[i] = u;
   }
+  // Finished drones hover where they were held (hold()): advancing leaves them exactly there.
+  if (plant_) plant_->advance(time + dt, &next);
 
   const std::vector<bool> active = racing_;
   for (int i = 0; i < n; ++i) {
@@ -354,6 +381,7 @@ Result<SimStepReport> SimSession::step() {
       partial_.agents[i].finish_time = time + fraction * dt;
       racing_[i] = false;
       report.finished_now.push_back(i);
+      if (plant_) plant_->hold(i);
     }
     progress_[i] = s_new;
   }

@@ -126,6 +126,9 @@ std::vector<Error> validate(const TournamentOptions& o) {
   check(errors, s.lateral_margin >= 0, "sampling.lateral_margin", "must be >= 0");
   check(errors, s.speed >= 0, "sampling.speed", "must be >= 0");
   check(errors, s.max_draws >= 1, "sampling.max_draws", "must be >= 1");
+  for (Error& e : validate(o.plant)) errors.push_back(std::move(e));
+  check(errors, o.plant.kind == PlantKind::ideal || o.model == ModelKind::quadrotor, "plant",
+        "realistic flies quadrotors (waypoints): needs model quadrotor");
   return errors;
 }
 
@@ -241,6 +244,7 @@ Result<Simulator> race_simulator(std::shared_ptr<const Track> track, TournamentO
   SimOptions sim;
   sim.max_steps = options.max_steps;
   sim.seed = record->seed;
+  sim.plant = options.plant;
   sim.initial_states = record->initial_states;
   return Simulator::create(std::move(track), std::move(agents), planner, std::move(sim));
 }

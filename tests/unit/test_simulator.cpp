@@ -989,3 +989,174 @@ TEST_CASE("a race on a full-size circuit (TUM convention) finishes within the de
   }
   CHECK(r.steps < *sim->sim_options().max_steps);
 }
+
+// ---- The realistic plant (race_plant.hpp): mocap noise, latency, waypoint lag ----
+
+namespace {
+
+std::vector<SimAgent> quad_agents(int n) {
+  std::vector<SimAgent> agents(n);
+  for (int k = 0; k < n; ++k) {
+    agents[k].spec = AgentSpec{"q" + std::to_string(k), ModelKind::quadrotor,
+                               default_limits(ModelKind::quadrotor)};
+    agents[k].planner = PlannerKind::reactive;
+  }
+  return agents;
+}
+
+ControlLaw quad_velocity(double vx, double vy) {
+  return [=](const PlanRequest&, int) {
+    Eigen::VectorXd u = Eigen::VectorXd::Zero(6);
+    u << vx, vy, 0, 0, 0, 0;
+    return u;
+  };
+}
+
+SimOptions realistic(double lag, double noise, double latency, int steps) {
+  SimOptions sim;
+  sim.max_steps = steps;
+  sim.seed = 5;
+  sim.plant.kind = PlantKind::realistic;
+  sim.plant.lag_tau_s = lag;
+  sim.plant.noise_std_m = noise;
+  sim.plant.latency_s = latency;
+  return sim;
+}
+
+}  // namespace
+
+TEST_CASE("realistic plant: every planner is given the same seeded noisy snapshot, logged") {
+  auto track = straight_track(60, 1.5, 1.5);
+  std::vector<std::shared_ptr<std::vector<PlanRequest>>> requests;
+  const SimOptions sim = realistic(0.1, 0.01, 0.02, 20);
+  Simulator s =
+      make_sim(track, quad_agents(3), sim, fake_factory(quad_velocity(1.0, 0.0), &requests));
+  const SimResult r = s.run();
+  REQUIRE(requests.size() == 3);
+  for (const auto& log : requests) REQUIRE(log->size() == 20);
+  double worst_noise = 0;
+  for (int k = 0; k < 20; ++k) {
+    CAPTURE(k);
+    REQUIRE(r.log[k].observed.size() == 3);
+    for (int j = 0; j < 3; ++j) {
+      // The same snapshot for the three planners, the ego's own state included, as logged.
+      CHECK(bitwise_equal(*(*requests[0])[k].states[j], r.log[k].observed[j]));
+      CHECK(bitwise_equal(*(*requests[1])[k].states[j], r.log[k].observed[j]));
+      CHECK(bitwise_equal(*(*requests[2])[k].states[j], r.log[k].observed[j]));
+      worst_noise = std::max(
+          worst_noise, (r.log[k].observed[j].head<2>() - r.log[k].states[j].head<2>()).norm());
+      // Attitude is not measured with noise; only positions are.
+      CHECK(r.log[k].observed[j].tail<3>() == r.log[k].states[j].tail<3>());
+    }
+    CHECK((*requests[0])[k].stamp == doctest::Approx(0.1 * k));
+  }
+  CHECK(worst_noise > 0.001);  // the noise is there ...
+  CHECK(worst_noise < 0.1);    // ... at the mocap's scale (latency 0.02-0.03 s at 1 m/s included)
+  // Seeded: the same race again, bit for bit; another seed, another mocap.
+  const SimResult again = s.run();
+  for (int k = 0; k < 20; ++k)
+    for (int j = 0; j < 3; ++j)
+      CHECK(bitwise_equal(again.log[k].observed[j], r.log[k].observed[j]));
+  SimOptions other = sim;
+  other.seed = 6;
+  const SimResult r6 =
+      make_sim(track, quad_agents(3), other, fake_factory(quad_velocity(1.0, 0.0))).run();
+  CHECK_FALSE(bitwise_equal(r6.log[3].observed[0], r.log[3].observed[0]));
+  // The ideal plant logs no separate observation (the planners saw `states`).
+  SimOptions ideal = sim;
+  ideal.plant = PlantOptions{};
+  std::vector<std::shared_ptr<std::vector<PlanRequest>>> ideal_requests;
+  const SimResult ri =
+      make_sim(track, quad_agents(3), ideal, fake_factory(quad_velocity(1.0, 0.0), &ideal_requests))
+          .run();
+  CHECK(ri.log[4].observed.empty());
+  CHECK(bitwise_equal(*(*ideal_requests[1])[4].states[2], ri.log[4].states[2]));
+}
+
+TEST_CASE("realistic plant: the waypoint lag and the mocap latency are applied") {
+  auto track = straight_track(60, 1.5, 1.5);
+  SUBCASE("lag: each step the drone covers 1 - exp(-dt / tau) of the way to its waypoint") {
+    const SimResult r = make_sim(track, quad_agents(1), realistic(0.1, 0.0, 0.0, 5),
+                                 fake_factory(quad_velocity(1.0, 0.0)))
+                            .run();
+    // The first waypoint is 0.1 m ahead of the start; after one step (tau = dt) the drone is
+    // 1 - 1/e of the way there.
+    CHECK(r.log[1].states[0](0) - r.log[0].states[0](0) ==
+          doctest::Approx(0.1 * (1 - std::exp(-1.0))).epsilon(1e-9));
+    CHECK(r.log[1].states[0](1) == doctest::Approx(r.log[0].states[0](1)).epsilon(1e-12));
+  }
+  SUBCASE("latency: a pose 0.15 s old shows the drone where it was a step and a half ago") {
+    // No lag: a drone jumps to its waypoint within the plant's first 5 ms substep, so the
+    // position 0.15 s before step k (k >= 2) is the true state of step k - 1.
+    const SimResult r = make_sim(track, quad_agents(2), realistic(0.0, 0.0, 0.15, 8),
+                                 fake_factory(quad_velocity(1.0, 0.0)))
+                            .run();
+    for (int k = 2; k < 8; ++k) {
+      CAPTURE(k);
+      for (int j = 0; j < 2; ++j) {
+        CHECK(r.log[k].observed[j](0) == doctest::Approx(r.log[k - 1].states[j](0)).epsilon(1e-12));
+      }
+    }
+    // A waypoint 0.1 m ahead of a position one step old is where the drone already is every
+    // other step: from step 2 on it moves in every second step only (latency costs speed).
+    CHECK(r.log[8].states[0](0) - r.log[2].states[0](0) == doctest::Approx(0.3).epsilon(1e-9));
+  }
+  SUBCASE("no lag, noise or latency: the ideal race") {
+    const auto law = quad_velocity(1.2, 0.3);
+    SimOptions ideal;
+    ideal.max_steps = 12;
+    const SimResult a = make_sim(track, quad_agents(2), ideal, fake_factory(law)).run();
+    const SimResult b =
+        make_sim(track, quad_agents(2), realistic(0.0, 0.0, 0.0, 12), fake_factory(law)).run();
+    for (int k = 0; k <= 12; ++k)
+      for (int j = 0; j < 2; ++j)
+        CHECK((a.log[k].states[j] - b.log[k].states[j]).lpNorm<Eigen::Infinity>() < 1e-12);
+  }
+}
+
+TEST_CASE("realistic plant: finite differences of the observed positions carry the mocap noise") {
+  // Hovering drones (u = 0): the velocity reactive MPC estimates from two consecutive snapshots
+  // (PlannerBase::predict: (p_k - p_{k-1}) / (stamp_k - stamp_{k-1})) is pure mocap noise, of std
+  // sqrt(2) * noise / dt per axis. A slow drone (tau 10 s) so that it hardly chases its waypoint,
+  // which is where it was seen, noise included (with no lag it would jump there each step and
+  // the differences would be noise / dt).
+  auto track = straight_track(60, 1.5, 1.5);
+  std::vector<std::shared_ptr<std::vector<PlanRequest>>> requests;
+  const double noise = 0.01;
+  make_sim(track, quad_agents(2), realistic(10.0, noise, 0.0, 400),
+           fake_factory(quad_velocity(0.0, 0.0), &requests))
+      .run();
+  const auto& seen = *requests[0];
+  double sum = 0, sum2 = 0;
+  int n = 0;
+  for (std::size_t k = 1; k < seen.size(); ++k) {
+    const double dt = seen[k].stamp - seen[k - 1].stamp;
+    REQUIRE(dt == doctest::Approx(0.1));
+    const double v = ((*seen[k].states[1])(0) - (*seen[k - 1].states[1])(0)) / dt;
+    sum += v;
+    sum2 += v * v;
+    ++n;
+  }
+  const double mean = sum / n, std = std::sqrt(sum2 / n - mean * mean);
+  CHECK(std::abs(mean) < 0.03);
+  CHECK(std == doctest::Approx(std::sqrt(2.0) * noise / 0.1).epsilon(0.15));
+}
+
+TEST_CASE("realistic plant: quadrotors only, bad parameters are field errors") {
+  auto track = straight_track(60, 1.5, 1.5);
+  auto cars = SimSession::create(track, dubins_agents(2), PlannerOptions{},
+                                 realistic(0.1, 0.0, 0.0, 5), fake_factory(constant(0, 0)));
+  REQUIRE_FALSE(cars.ok());
+  CHECK(cars.error().field == "plant");
+  SimOptions bad = realistic(-0.1, 0.0, 0.0, 5);
+  auto lag = SimSession::create(track, quad_agents(2), PlannerOptions{}, bad,
+                                fake_factory(quad_velocity(0, 0)));
+  REQUIRE_FALSE(lag.ok());
+  CHECK(lag.error().field == "plant.lag_tau_s");
+  bad = realistic(0.1, 0.0, 0.0, 5);
+  bad.plant.dropout = 1.0;
+  auto drop = SimSession::create(track, quad_agents(2), PlannerOptions{}, bad,
+                                 fake_factory(quad_velocity(0, 0)));
+  REQUIRE_FALSE(drop.ok());
+  CHECK(drop.error().field == "plant.dropout");
+}

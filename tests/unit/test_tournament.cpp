@@ -79,7 +79,7 @@ double arc_of(const Track& track, const Eigen::VectorXd& x) {
 }  // namespace
 
 TEST_CASE("sampling: distances in [1.0, 1.5] m, on the track, the leader ahead in arc length") {
-  for (const char* name : {"hairpin", "narrow", "oval"}) {
+  for (const char* name : {"hairpin", "narrow", "oval", "lab", "lab_narrow"}) {
     const auto track = track_named(name);
     for (int agents : {2, 3}) {
       CAPTURE(name);
@@ -403,6 +403,8 @@ TEST_CASE("bad options are field errors") {
   o.agents = 4;
   o.v_max_by_position = {2.0};
   o.planner.horizon = 0;
+  o.plant.kind = PlantKind::realistic;  // with the default model, dubins
+  o.plant.latency_s = -0.01;
   const auto errors = validate(o);
   auto has = [&](const std::string& field) {
     for (const auto& e : errors) {
@@ -414,6 +416,8 @@ TEST_CASE("bad options are field errors") {
   CHECK(has("agents"));
   CHECK(has("v_max_by_position"));
   CHECK(has("horizon"));
+  CHECK(has("plant"));
+  CHECK(has("plant.latency_s"));
   CHECK_FALSE(run_tournament(track_named("hairpin"), o).ok());
 }
 
@@ -495,6 +499,11 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   s.lateral_margin = 0.15;
   s.speed = 0.7;
   s.max_draws = 77;
+  o.plant.kind = PlantKind::realistic;
+  o.plant.lag_tau_s = 0.1 / 3.0;
+  o.plant.noise_std_m = 0.0017;
+  o.plant.latency_s = 0.02 + 1e-13;
+  o.plant.dropout = 0.013;
 
   // Through text, as the worker gets it.
   auto back = rapid::io::parse_tournament_options(
@@ -535,6 +544,9 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(b.sampling.lateral_margin == s.lateral_margin);
   CHECK(b.sampling.speed == s.speed);
   CHECK(b.sampling.max_draws == s.max_draws);
+  CHECK(b.plant.kind == o.plant.kind);
+  for (const PlantNumber& n : kPlantNumbers) CHECK(b.plant.*n.member == o.plant.*n.member);
+  CHECK(rapid::io::tournament_options_json(o)["plant"].size() == 5);
   // The writer writes every key the reader knows: nothing is left at a default by omission.
   CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 18);
 
@@ -563,6 +575,9 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(field_of(R"({"model": "car"})") == "model");
   CHECK(field_of(R"({"starts": "many"})") == "starts");
   CHECK(field_of(R"({"bogus": 1})") == "bogus");
+  CHECK(field_of(R"({"plant": {"kind": "wobbly"}})") == "plant.kind");
+  CHECK(field_of(R"({"plant": {"lag_tau_s": "slow"}})") == "plant.lag_tau_s");
+  CHECK(field_of(R"({"plant": {"bogus": 1}})") == "plant.bogus");
   auto solver_error =
       rapid::io::parse_tournament_options(json::parse(R"({"planner": {"solver": "mumps"}})"));
   CHECK(solver_error.error().code == ErrorCode::out_of_range);

@@ -91,7 +91,7 @@ struct Path {
 
 TEST_CASE("built-in tracks build, pass their curvature check and have sensible sizes") {
   const auto names = builtin_track_names();
-  REQUIRE(names.size() == 3);
+  REQUIRE(names.size() == 5);
   for (const auto& name : names) {
     CAPTURE(name);
     const Track t = builtin(name);
@@ -117,6 +117,34 @@ TEST_CASE("built-in tracks build, pass their curvature check and have sensible s
     CHECK(t.min_radius_of_curvature() < 2.5);  // the hairpin is the sharp first corner
   }
   CHECK(builtin("narrow").width_left(10) == doctest::Approx(0.75));
+  // The lab tracks fit a motion-capture room: outer edges within 6 x 4 m around the origin.
+  for (const char* name : {"lab", "lab_narrow"}) {
+    CAPTURE(name);
+    const Track t = builtin(name);
+    CHECK(t.closed());
+    CHECK(t.length() == doctest::Approx(4 + 2 * std::numbers::pi * 1.4).epsilon(1e-4));
+    double x_lo = 1e9, x_hi = -1e9, y_lo = 1e9, y_hi = -1e9;
+    for (int i = 0; i < 2000; ++i) {
+      const double s = t.length() * i / 2000;
+      for (double side : {-1.0, 1.0}) {
+        const double w = side > 0 ? t.width_left(s) : t.width_right(s);
+        const Eigen::Vector2d p = t.position(s) + side * w * t.normal(s);
+        x_lo = std::min(x_lo, p.x());
+        x_hi = std::max(x_hi, p.x());
+        y_lo = std::min(y_lo, p.y());
+        y_hi = std::max(y_hi, p.y());
+      }
+    }
+    // (the quintic through the points overshoots the arcs by ~2 mm)
+    CHECK(x_hi - x_lo <= 6.0 + 0.01);
+    CHECK(y_hi - y_lo <= 4.0 + 0.01);
+    CHECK(x_hi - x_lo > 5.5);
+    CHECK(std::abs(x_hi + x_lo) < 1e-3);
+    CHECK(std::abs(y_hi + y_lo) < 1e-3);
+    CHECK(std::abs(t.curvature(0.0)) < 0.01);  // the start line on the (short) straight
+  }
+  CHECK(builtin("lab").width_left(1) == doctest::Approx(0.6));
+  CHECK(builtin("lab_narrow").width_left(1) == doctest::Approx(0.45));
   auto bad = builtin_track("nope");
   REQUIRE(!bad.ok());
   CHECK(bad.error().field == "track");

@@ -95,4 +95,24 @@ std::optional<JsonError> read_planner_options(const nlohmann::json& object, cons
   return r.error();
 }
 
+nlohmann::json plant_options_json(const sim::PlantOptions& plant) {
+  nlohmann::json out{{"kind", sim::to_string(plant.kind)}};
+  for (const sim::PlantNumber& n : sim::kPlantNumbers) out[n.name] = plant.*n.member;
+  return out;
+}
+
+std::optional<JsonError> read_plant_options(const nlohmann::json& object, const std::string& path,
+                                            sim::PlantOptions* plant) {
+  detail::StrictObject r(object, path);
+  if (auto v = r.string("kind"); v && !sim::parse_plant_kind(*v, &plant->kind)) {
+    r.fail(JsonFault::out_of_range, "unknown plant '" + *v + "' (known: ideal, realistic)",
+           r.field("kind"));
+  }
+  for (const sim::PlantNumber& n : sim::kPlantNumbers) {
+    if (auto v = r.number(n.name)) plant->*n.member = *v;
+  }
+  r.finish();
+  return r.error();
+}
+
 }  // namespace rapid::io

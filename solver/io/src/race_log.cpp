@@ -64,6 +64,11 @@ json step_json(int index, const sim::SimStep& step) {
     plans.push_back(p ? trajectory_json(*p) : json(nullptr));
   }
   if (any_plan) out["plans"] = plans;
+  if (!step.observed.empty()) {  // the realistic plant: what the planners saw
+    json observed = json::array();
+    for (const auto& x : step.observed) observed.push_back(vector_json(x));
+    out["observed"] = observed;
+  }
   return out;
 }
 
@@ -119,6 +124,7 @@ std::string race_json_of(const Race& sim, const SimResult& result, const RaceJso
            {"max_steps", sim.sim_options().max_steps.value_or(0)},
            {"options", planner_options_json(sim.options())},
            {"grid", grid_json(sim.sim_options())},
+           {"plant", plant_options_json(sim.sim_options().plant)},
            {"agents", agents},
            {"winner", result.winner ? json(*result.winner) : json(nullptr)},
            {"order", result.order},

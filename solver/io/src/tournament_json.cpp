@@ -180,7 +180,8 @@ json tournament_options_json(const sim::TournamentOptions& o) {
               {"v_max_by_position", o.v_max_by_position},
               {"planner", planner_options_json(o.planner)},
               {"max_steps", optional_int(o.max_steps)},
-              {"sampling", sampling_json(s)}};
+              {"sampling", sampling_json(s)},
+              {"plant", plant_options_json(o.plant)}};
 }
 
 solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
@@ -206,6 +207,9 @@ solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
     }
   }
   if (auto v = r.integer("max_steps")) o.max_steps = *v;
+  if (const json* p = r.object("plant")) {
+    if (auto e = read_plant_options(*p, "plant", &o.plant)) r.fail(e->fault, e->message, e->field);
+  }
   if (const json* p = r.object("sampling")) {
     detail::StrictObject q(*p, "sampling");
     sim::StartSampling& s = o.sampling;
@@ -247,6 +251,7 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
       {"v_max_by_position", o.v_max_by_position},
       {"options", planner_options_json(p)},
       {"sampling", sampling_numbers_json(s)},
+      {"plant", plant_options_json(o.plant)},
       {"starts", t.starts},
       {"ego_wins", t.ego_wins},
       {"opponent_wins", t.opponent_wins},

@@ -3,6 +3,9 @@
 //   oval     closed, two 15 m straights and two 5 m-radius semicircles, half-widths 1.25 m
 //   hairpin  open, 3 m grid, straight, a 2.25 m-radius hairpin, an S, finish; half-widths 1.0 m
 //   narrow   the hairpin layout with half-widths 0.75 m, for three agents
+//   lab      closed, a motion-capture room's stadium: outer edges 6 x 4 m centred on the origin,
+//            2 m straights, 1.4 m-radius turns, half-widths 0.6 m, 12.8 m a lap
+//   lab_narrow  the lab layout with half-widths 0.45 m, for three drones
 // Every built-in passes curvature_issues(0.15) with margin and does not overlap itself.
 #include <string>
 #include <vector>

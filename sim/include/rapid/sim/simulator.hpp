@@ -1,7 +1,10 @@
 #pragma once
-// Closed-loop race simulator. Every step each agent's own planner sees the true current states of
-// all agents (and nothing else: no peeking at another agent's plan); the first control of its plan
-// is applied to the true dynamics; time advances dt. An agent that crosses the finish line is
+// Closed-loop race simulator. Every step each agent's own planner sees the current snapshot of all
+// agents (and nothing else: no peeking at another agent's plan) and its plan's first control is
+// applied; time advances dt. On the ideal plant (the default) the snapshot is the true states and
+// the control goes to the true dynamics; on the realistic one (race_plant.hpp) every planner sees
+// the same noisy, late mocap snapshot and the control becomes a waypoint that a lagging drone
+// follows. An agent that crosses the finish line is
 // held at its crossing state and leaves the other agents' problems. SimSession runs a race one
 // step at a time (a live race: pause, single step, reset, stop); Simulator::run() loops over one.
 #include <Eigen/Core>
@@ -14,6 +17,7 @@
 #include <utility>
 #include <vector>
 
+#include "rapid/sim/race_plant.hpp"
 #include "rapid/sim/stats.hpp"
 #include "rapid/solver/planner.hpp"
 
@@ -70,6 +74,9 @@ struct SimOptions {
   // Explicit initial states (race order); overrides the grid when set.
   std::optional<std::vector<Eigen::VectorXd>> initial_states;
   bool record_plans = false;  // keep every planner's full plan in the log (large)
+  // What the controls drive and what the planners see (race_plant.hpp); realistic: quadrotors
+  // only (an Error, field "plant", otherwise). The mocap is seeded from `seed`.
+  PlantOptions plant;
 };
 
 // log[k] holds the true states at time k * dt and what each agent did from there (its applied
@@ -77,7 +84,10 @@ struct SimOptions {
 // has steps + 1 entries.
 struct SimStep {
   double time = 0;
-  std::vector<Eigen::VectorXd> states;                   // true states at `time` (all agents)
+  std::vector<Eigen::VectorXd> states;  // true states at `time` (all agents)
+  // What every planner was given at `time` (all agents; the realistic plant's mocap snapshot).
+  // Empty on the ideal plant, where it is `states`.
+  std::vector<Eigen::VectorXd> observed;
   std::vector<std::optional<Eigen::VectorXd>> controls;  // applied (nullopt: finished)
   std::vector<double> solve_ms;                          // per agent (NaN if it did not plan)
   std::vector<std::string> plan_status;  // per agent ("" if it did not plan, "error"
@@ -219,6 +229,7 @@ class SimSession {
   std::vector<std::shared_ptr<const solver::Dynamics>> models_;
   std::vector<std::unique_ptr<solver::Planner>> planners_;
   std::vector<Eigen::VectorXd> initial_;
+  std::optional<RacePlant> plant_;  // the realistic plant of the race so far (reset() remakes it)
 
   // The race so far.
   int steps_ = 0;

@@ -82,6 +82,9 @@ struct TournamentOptions {
   solver::PlannerOptions planner;  // deadline_ms is ignored (0: iteration caps only)
   std::optional<int> max_steps;    // per race; unset: default_max_steps() of each race
   StartSampling sampling;
+  // Every race's plant (race_plant.hpp; realistic: quadrotors only). Each race's mocap is seeded
+  // from its race seed.
+  PlantOptions plant;
 };
 
 // The paper's speed bounds by starting position: two agents 2.4 / 2.5 (Dubins, Table I) or

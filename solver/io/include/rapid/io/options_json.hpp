@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "rapid/sim/race_plant.hpp"
 #include "rapid/solver/options.hpp"
 
 namespace rapid::io {
@@ -33,5 +34,12 @@ solver::Error to_solver_error(const JsonError& error);
 // validate, the daemon's limits).
 std::optional<JsonError> read_planner_options(const nlohmann::json& object, const std::string& path,
                                               solver::PlannerOptions* options);
+
+// The simulator's plant (sim/race_plant.hpp) as JSON: {"kind": "ideal" | "realistic", then every
+// field of sim::kPlantNumbers}, written into tournament results, the workers' tournament options
+// and race logs; read strictly like the planner options (ranges checked by sim::validate).
+nlohmann::json plant_options_json(const sim::PlantOptions& plant);
+std::optional<JsonError> read_plant_options(const nlohmann::json& object, const std::string& path,
+                                            sim::PlantOptions* plant);
 
 }  // namespace rapid::io
