@@ -682,6 +682,42 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   CHECK(out.find(start) != std::string::npos);
 }
 
+TEST_CASE("rapid tournament --plant realistic: recorded, seeded per race, the same in workers") {
+  const fs::path dir = fs::temp_directory_path();
+  const std::string tag = std::to_string(::getpid());
+  const fs::path j1 = dir / ("rapid_tour_p1_" + tag + ".json");
+  const fs::path j2 = dir / ("rapid_tour_p2_" + tag + ".json");
+  const fs::path j3 = dir / ("rapid_tour_p3_" + tag + ".json");
+  std::string out, err;
+  const std::string common =
+      "tournament --track lab --model quadrotor --ego rapid --opponent reactive --starts 3 "
+      "--seed 7 --max-steps 25 ";
+  const std::string base = common + "--plant realistic --plant-noise-std-m 0.004 --json ";
+  REQUIRE(run_cli(base + j1.string(), &out, &err) == 0);
+  CHECK(out.find("plant: realistic") != std::string::npos);
+  REQUIRE(run_cli(base + j2.string() + " --jobs 2 --processes", &out, &err) == 0);
+  REQUIRE(run_cli(common + "--plant ideal --json " + j3.string(), &out, &err) == 0);
+  json a = json::parse(slurp(j1)), b = json::parse(slurp(j2)), c = json::parse(slurp(j3));
+  fs::remove(j1);
+  fs::remove(j2);
+  fs::remove(j3);
+  CHECK(a["plant"]["kind"] == "realistic");
+  CHECK(a["plant"]["noise_std_m"] == 0.004);
+  CHECK(c["plant"]["kind"] == "ideal");
+  for (json* d : {&a, &b, &c}) {
+    d->erase("solve_ms");
+    d->erase("machine");
+    for (json& r : (*d)["races"]) r.erase("solve_ms");
+  }
+  CHECK(a == b);  // the workers got the plant and drew the same mocap
+  CHECK(a["races"][0]["initial_states"] == c["races"][0]["initial_states"]);  // same starts ...
+  CHECK(a["races"] != c["races"]);                                            // ... another race
+  CHECK(run_cli("tournament --plant wobbly --starts 1", &out, &err) == 2);
+  CHECK(err.find("--plant") != std::string::npos);
+  CHECK(run_cli("tournament --plant realistic --starts 1", &out, &err) == 2);  // Dubins
+  CHECK(err.find("quadrotor") != std::string::npos);
+}
+
 TEST_CASE("rapid tournament --jobs 2 with Ipopt: a worker that dies is an error naming it") {
   // Kill one of the tournament's worker processes (children of the CLI) while it runs its races:
   // the command fails at once (the other worker is stopped), names the worker, and does not
