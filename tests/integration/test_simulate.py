@@ -10,8 +10,8 @@ from typing import Any, Dict, List
 from checks import f
 from harness import DaemonTestCase
 
-RESULT_KEYS = {"schema", "track", "seed", "max_steps", "options", "grid", "agents", "winner",
-               "order", "finished", "finish_time", "collisions", "collision_events",
+RESULT_KEYS = {"schema", "track", "seed", "max_steps", "options", "grid", "plant", "agents",
+               "winner", "order", "finished", "finish_time", "collisions", "collision_events",
                "offtrack_steps", "fallbacks", "solve_ms", "final_progress", "steps", "stalled"}
 AGENT_KEYS = {"index", "id", "planner", "model", "v_max", "radius", "initial_state", "finished",
               "finish_time", "collisions", "collided_with", "offtrack_steps", "fallbacks",
@@ -40,6 +40,7 @@ class SimulationTest(DaemonTestCase):
         self.assertEqual(RESULT_KEYS - set(result), set(), "missing result fields")
         self.assertNotIn("log", result)
         self.assertEqual(result["schema"], "rapid.race/1")
+        self.assertEqual(result["plant"]["kind"], "ideal")  # the daemon's races: the ideal plant
         self.assertEqual(result["steps"], steps)
         n = len(AGENTS)
         self.assertEqual(len(result["agents"]), n)
