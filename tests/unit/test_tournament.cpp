@@ -79,7 +79,7 @@ double arc_of(const Track& track, const Eigen::VectorXd& x) {
 }  // namespace
 
 TEST_CASE("sampling: distances in [1.0, 1.5] m, on the track, the leader ahead in arc length") {
-  for (const char* name : {"hairpin", "narrow", "oval"}) {
+  for (const char* name : {"hairpin", "narrow", "oval", "lab", "lab_narrow"}) {
     const auto track = track_named(name);
     for (int agents : {2, 3}) {
       CAPTURE(name);
@@ -406,6 +406,8 @@ TEST_CASE("bad options are field errors") {
   o.agents = 4;
   o.v_max_by_position = {2.0};
   o.planner.horizon = 0;
+  o.plant.kind = PlantKind::realistic;  // with the default model, dubins
+  o.plant.latency_s = -0.01;
   const auto errors = validate(o);
   auto has = [&](const std::string& field) {
     for (const auto& e : errors) {
@@ -417,6 +419,8 @@ TEST_CASE("bad options are field errors") {
   CHECK(has("agents"));
   CHECK(has("v_max_by_position"));
   CHECK(has("horizon"));
+  CHECK(has("plant"));
+  CHECK(has("plant.latency_s"));
   CHECK_FALSE(run_tournament(track_named("hairpin"), o).ok());
 }
 
@@ -500,6 +504,11 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   s.lateral_margin = 0.15;
   s.speed = 0.7;
   s.max_draws = 77;
+  o.plant.kind = PlantKind::realistic;
+  o.plant.lag_tau_s = 0.1 / 3.0;
+  o.plant.noise_std_m = 0.0017;
+  o.plant.latency_s = 0.02 + 1e-13;
+  o.plant.dropout = 0.013;
 
   // Through text, as the worker gets it.
   auto back = rapid::io::parse_tournament_options(
@@ -542,6 +551,9 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(b.sampling.lateral_margin == s.lateral_margin);
   CHECK(b.sampling.speed == s.speed);
   CHECK(b.sampling.max_draws == s.max_draws);
+  CHECK(b.plant.kind == o.plant.kind);
+  for (const PlantNumber& n : kPlantNumbers) CHECK(b.plant.*n.member == o.plant.*n.member);
+  CHECK(rapid::io::tournament_options_json(o)["plant"].size() == 5);
   // The writer writes every key the reader knows: nothing is left at a default by omission.
   CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 20);
 
@@ -570,6 +582,9 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(field_of(R"({"model": "car"})") == "model");
   CHECK(field_of(R"({"starts": "many"})") == "starts");
   CHECK(field_of(R"({"bogus": 1})") == "bogus");
+  CHECK(field_of(R"({"plant": {"kind": "wobbly"}})") == "plant.kind");
+  CHECK(field_of(R"({"plant": {"lag_tau_s": "slow"}})") == "plant.lag_tau_s");
+  CHECK(field_of(R"({"plant": {"bogus": 1}})") == "plant.bogus");
   auto solver_error =
       rapid::io::parse_tournament_options(json::parse(R"({"planner": {"solver": "mumps"}})"));
   CHECK(solver_error.error().code == ErrorCode::out_of_range);
@@ -672,6 +687,42 @@ TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad fla
   char start[64];
   std::snprintf(start, sizeof start, "start s %.3f", r1["initial_s"][0].get<double>());
   CHECK(out.find(start) != std::string::npos);
+}
+
+TEST_CASE("rapid tournament --plant realistic: recorded, seeded per race, the same in workers") {
+  const fs::path dir = fs::temp_directory_path();
+  const std::string tag = std::to_string(::getpid());
+  const fs::path j1 = dir / ("rapid_tour_p1_" + tag + ".json");
+  const fs::path j2 = dir / ("rapid_tour_p2_" + tag + ".json");
+  const fs::path j3 = dir / ("rapid_tour_p3_" + tag + ".json");
+  std::string out, err;
+  const std::string common =
+      "tournament --track lab --model quadrotor --ego rapid --opponent reactive --starts 3 "
+      "--seed 7 --max-steps 25 ";
+  const std::string base = common + "--plant realistic --plant-noise-std-m 0.004 --json ";
+  REQUIRE(run_cli(base + j1.string(), &out, &err) == 0);
+  CHECK(out.find("plant: realistic") != std::string::npos);
+  REQUIRE(run_cli(base + j2.string() + " --jobs 2 --processes", &out, &err) == 0);
+  REQUIRE(run_cli(common + "--plant ideal --json " + j3.string(), &out, &err) == 0);
+  json a = json::parse(slurp(j1)), b = json::parse(slurp(j2)), c = json::parse(slurp(j3));
+  fs::remove(j1);
+  fs::remove(j2);
+  fs::remove(j3);
+  CHECK(a["plant"]["kind"] == "realistic");
+  CHECK(a["plant"]["noise_std_m"] == 0.004);
+  CHECK(c["plant"]["kind"] == "ideal");
+  for (json* d : {&a, &b, &c}) {
+    d->erase("solve_ms");
+    d->erase("machine");
+    for (json& r : (*d)["races"]) r.erase("solve_ms");
+  }
+  CHECK(a == b);  // the workers got the plant and drew the same mocap
+  CHECK(a["races"][0]["initial_states"] == c["races"][0]["initial_states"]);  // same starts ...
+  CHECK(a["races"] != c["races"]);                                            // ... another race
+  CHECK(run_cli("tournament --plant wobbly --starts 1", &out, &err) == 2);
+  CHECK(err.find("--plant") != std::string::npos);
+  CHECK(run_cli("tournament --plant realistic --starts 1", &out, &err) == 2);  // Dubins
+  CHECK(err.find("quadrotor") != std::string::npos);
 }
 
 TEST_CASE("rapid tournament --jobs 2 with Ipopt: a worker that dies is an error naming it") {
