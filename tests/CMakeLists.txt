@@ -24,6 +24,7 @@ rapid_add_test(test_simulator)
 rapid_add_test(test_cli)
 rapid_add_test(test_seibr)
 rapid_add_test(test_tournament)
+rapid_add_test(test_tournament_shards)
 rapid_add_test(test_judge)
 target_link_libraries(test_judge PRIVATE rapid::corpus)
 target_compile_definitions(test_judge PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
@@ -39,6 +40,7 @@ target_compile_definitions(test_derivatives PRIVATE RAPID_CORPUS_DIR="${CMAKE_CU
 target_link_libraries(test_certificate PRIVATE PkgConfig::IPOPT)
 add_dependencies(test_cli rapid)
 add_dependencies(test_tournament rapid)
+add_dependencies(test_tournament_shards rapid)
 
 # The store links no solver: its own executable. SQLite directly too, to tamper with files.
 find_package(SQLite3 REQUIRED)

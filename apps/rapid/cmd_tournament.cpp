@@ -2,15 +2,19 @@
 // ego planner against opponents from random starts around the start line. The protocol itself is
 // sim/tournament.hpp; this file maps flags to TournamentOptions, shows progress on stderr and
 // prints the table. With --race K it re-runs race K alone (the same starts) and can write its full
-// race JSON and SVG.
+// race JSON and SVG. With --shard K/N it runs a fixed part of the races, and `rapid tournament
+// merge` puts the parts back together (rapid/io/tournament_merge.hpp).
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -18,6 +22,7 @@
 #include "common.hpp"
 #include "rapid/io/race_log.hpp"
 #include "rapid/io/tournament_json.hpp"
+#include "rapid/io/tournament_merge.hpp"
 #include "rapid/server/tournament_workers.hpp"
 #include "rapid/sim/tournament.hpp"
 
@@ -42,6 +47,13 @@ struct TournamentArgs {
   int race = -1;  // >= 0: re-run this race alone
   std::string race_json_path;
   std::string svg_path;
+  std::string shard;  // "K/N": run shard K of N (sim::Shard)
+};
+
+struct MergeArgs {
+  std::vector<std::string> shards;  // the shards' JSON files
+  std::string json_path;
+  bool no_races = false;
 };
 
 // Flags of the tournament's own fields; the rest are the shared ones (flag_for_field).
@@ -53,6 +65,7 @@ std::string tournament_flag(const std::string& field) {
       {"v_max_by_position", "--vmax-leader/--vmax-middle/--vmax-follower"},
       {"sampling.speed", "--start-speed"},
       {"race", "--race"},
+      {"shard", "--shard"},
   };
   const auto it = flags.find(field);
   return it != flags.end() ? it->second : flag_for_field(field);
@@ -179,21 +192,22 @@ int run_single_race(const TournamentArgs& args, std::shared_ptr<const solver::Tr
   return code;
 }
 
-// Every race of the tournament `o`: in this process, on one thread (jobs 1) or on `jobs`
-// threads, or in `jobs` worker processes (sim::choose_parallelism decides).
+// Every race of the tournament `o` (of its shard): in this process, on one thread (jobs 1) or on
+// `jobs` threads, or in `jobs` worker processes (sim::choose_parallelism decides).
 int run_all(const std::shared_ptr<const solver::Track>& shared, const sim::TournamentOptions& o,
-            int jobs, sim::Parallelism how, sim::TournamentResult* out) {
+            const sim::Shard& shard, int jobs, sim::Parallelism how, sim::TournamentResult* out) {
   const char* cmd = "tournament";
   if (how != sim::Parallelism::processes) {
     const int threads = how == sim::Parallelism::threads ? jobs : 1;
-    auto run = sim::run_tournament(shared, o, progress_printer(), threads);
+    auto run = sim::run_tournament(shared, o, progress_printer(), threads, shard);
     if (!run) return report(cmd, {run.error()});
     *out = std::move(run).value();
     return kExitOk;
   }
   // Processes, not threads: MUMPS (under Debian's Ipopt 3.11) is not thread-safe. The daemon's
   // solver workers (`rapid worker`) run them.
-  auto races = server::run_races_in_workers(shared, o, jobs, progress_printer());
+  auto races = server::run_races_in_workers(shared, o, sim::shard_races(o.starts, shard), jobs,
+                                            progress_printer());
   if (!races) {
     if (races.error().code == solver::ErrorCode::io_error) {
       std::cerr << "rapid tournament: error: " << races.error().message << "\n";
@@ -205,27 +219,41 @@ int run_all(const std::shared_ptr<const solver::Track>& shared, const sim::Tourn
   return kExitOk;
 }
 
-// The same starts with the ego's planner swapped: per start who finished first in each run.
-struct Pairs {
-  int both = 0, ego_only = 0, baseline_only = 0, neither = 0;
-  nlohmann::json per_start = nlohmann::json::array();
-};
+// Both tables and, with a baseline, the start-by-start comparison: what a run prints, and what
+// a merge of its shards prints.
+void print_report(const std::string& label, const sim::TournamentResult& result,
+                  const sim::TournamentResult* baseline) {
+  print_table(label, result);
+  if (!baseline) return;
+  std::printf("\nbaseline: the same starts with the ego's planner swapped\n");
+  print_table(label, *baseline);
+  const sim::StartPairs pairs = sim::pair_starts(result, *baseline);
+  const char* ego = solver::to_string(result.options.ego);
+  const char* other = solver::to_string(baseline->options.ego);
+  std::printf(
+      "\nsame starts, who finished first: %s ego and %s ego both %d, only %s %d, only %s %d, "
+      "neither %d (of %d)\n",
+      ego, other, pairs.both, ego, pairs.ego_only, other, pairs.baseline_only, pairs.neither,
+      result.starts);
+}
 
-Pairs pair_up(const sim::TournamentResult& t, const sim::TournamentResult& b) {
-  Pairs p;
-  for (std::size_t k = 0; k < t.races.size() && k < b.races.size(); ++k) {
-    const sim::RaceRecord& x = t.races[k];
-    const sim::RaceRecord& y = b.races[k];
-    const bool ex = x.winner && *x.winner == x.ego, ey = y.winner && *y.winner == y.ego;
-    (ex && ey ? p.both : ex ? p.ego_only : ey ? p.baseline_only : p.neither) += 1;
-    p.per_start.push_back({{"race", x.race},
-                           {"ego_start", x.ego},
-                           {"ego_won", ex},
-                           {"baseline_won", ey},
-                           {"ego_collisions", static_cast<int>(x.collisions.size())},
-                           {"baseline_collisions", static_cast<int>(y.collisions.size())}});
+// "K/N" with 0 <= K < N.
+std::optional<sim::Shard> parse_shard(const std::string& text) {
+  const std::size_t slash = text.find('/');
+  if (slash == std::string::npos) return std::nullopt;
+  std::vector<int> parts;
+  std::string message;
+  if (!parse_int_list(text.substr(0, slash), &parts, &message) || parts.size() != 1) {
+    return std::nullopt;
   }
-  return p;
+  const int index = parts[0];
+  parts.clear();
+  if (!parse_int_list(text.substr(slash + 1), &parts, &message) || parts.size() != 1) {
+    return std::nullopt;
+  }
+  sim::Shard shard{index, parts[0]};
+  if (sim::validate(shard)) return std::nullopt;
+  return shard;
 }
 
 int run_tournament_command(TournamentArgs args) {
@@ -273,6 +301,24 @@ int run_tournament_command(TournamentArgs args) {
   }
   if (!args.svg_path.empty() && args.race < 0) return usage_error(cmd, "--svg needs --race K");
   if (args.laps < 1) return usage_error(cmd, "--laps must be >= 1");
+  sim::Shard shard;
+  if (!args.shard.empty()) {
+    const auto parsed = parse_shard(args.shard);
+    if (!parsed) {
+      return usage_error(cmd, "--shard: '" + args.shard + "' is not K/N with 0 <= K < N <= " +
+                                  std::to_string(sim::kMaxShards) + " (K counts from 0)");
+    }
+    shard = *parsed;
+    if (args.race >= 0) return usage_error(cmd, "--shard and --race: one or the other");
+    if (args.json_path.empty()) {
+      return usage_error(cmd, "--shard needs --json FILE (what `rapid tournament merge` reads)");
+    }
+    if (args.no_races) {
+      return usage_error(cmd,
+                         "--shard writes the per-race records the merge needs: --no-races "
+                         "belongs on `rapid tournament merge`");
+    }
+  }
 
   const std::string label =
       args.track.empty() ? (o.agents == 3 ? "narrow" : "hairpin") : args.track;
@@ -290,7 +336,8 @@ int run_tournament_command(TournamentArgs args) {
     auto sim = sim::race_simulator(shared, o, 0, &probe);
     if (!sim) return report(cmd, {sim.error()});
   }
-  const int jobs = std::min(args.jobs, o.starts);
+  const int shard_starts = static_cast<int>(sim::shard_races(o.starts, shard).size());
+  const int jobs = std::max(1, std::min(args.jobs, shard_starts));
   // The same starts, opponents and seeds; only the ego's planner swapped.
   sim::TournamentOptions b = o;
   b.ego = baseline_kind;
@@ -300,44 +347,50 @@ int run_tournament_command(TournamentArgs args) {
   const sim::Parallelism how = args.processes && jobs > 1 ? sim::Parallelism::processes
                                                           : sim::choose_parallelism(runs, jobs);
   sim::TournamentResult result;
-  if (int bad = run_all(shared, o, jobs, how, &result); bad != kExitOk) return bad;
+  if (int bad = run_all(shared, o, shard, jobs, how, &result); bad != kExitOk) return bad;
   std::optional<sim::TournamentResult> baseline;
   if (!args.baseline_ego.empty()) {
     baseline.emplace();
-    if (int bad = run_all(shared, b, jobs, how, &*baseline); bad != kExitOk) return bad;
+    if (int bad = run_all(shared, b, shard, jobs, how, &*baseline); bad != kExitOk) return bad;
   }
-  print_table(label, result);
-  std::optional<Pairs> pairs;
-  if (baseline) {
-    std::printf("\nbaseline: the same starts with the ego's planner swapped\n");
-    print_table(label, *baseline);
-    pairs = pair_up(result, *baseline);
-    std::printf(
-        "\nsame starts, who finished first: %s ego and %s ego both %d, only %s %d, only %s %d, "
-        "neither %d (of %d)\n",
-        solver::to_string(o.ego), solver::to_string(baseline_kind), pairs->both,
-        solver::to_string(o.ego), pairs->ego_only, solver::to_string(baseline_kind),
-        pairs->baseline_only, pairs->neither, result.starts);
-  }
+  print_report(label, result, baseline ? &*baseline : nullptr);
   if (!args.json_path.empty()) {
     io::TournamentJsonOptions j;
-    j.track_label = label;
     j.include_races = !args.no_races;
     j.jobs = jobs;
     j.parallelism = how;
-    std::string text = io::tournament_json(*shared, result, j);
-    if (baseline) {
-      // The baseline block has the tournament's own keys; "pairs" compares the two start by
-      // start.
-      nlohmann::json doc = nlohmann::json::parse(text);
-      doc["baseline"] = nlohmann::json::parse(io::tournament_json(*shared, *baseline, j));
-      doc["pairs"] = {{"both", pairs->both},
-                      {"ego_only", pairs->ego_only},
-                      {"baseline_only", pairs->baseline_only},
-                      {"neither", pairs->neither},
-                      {"per_start", pairs->per_start}};
-      text = doc.dump(1) + "\n";
-    }
+    if (!args.shard.empty()) j.shard = shard;
+    const std::string text = io::tournament_report_json(io::tournament_track(*shared, label),
+                                                        result, baseline ? &*baseline : nullptr, j);
+    if (!write_output(cmd, args.json_path, text)) return kExitRuntime;
+  }
+  return kExitOk;
+}
+
+int run_merge_command(const MergeArgs& args) {
+  const char* cmd = "tournament merge";
+  std::vector<io::TournamentShardText> shards;
+  for (const std::string& path : args.shards) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return usage_error(cmd, path + ": cannot open");
+    std::stringstream text;
+    text << in.rdbuf();
+    shards.push_back({path, text.str()});
+  }
+  auto merged = io::merge_tournament_shards(shards);
+  if (!merged) return usage_error(cmd, merged.error().message);
+  const io::MergedTournament& m = *merged;
+  const sim::TournamentResult* baseline = m.baseline ? &*m.baseline : nullptr;
+  print_report(m.track.source, m.result, baseline);
+  if (!args.json_path.empty()) {
+    io::TournamentJsonOptions j;
+    j.include_races = !args.no_races;
+    nlohmann::json machine = io::machine_json(1, sim::Parallelism::none);
+    machine.erase("jobs");
+    machine.erase("parallelism");
+    machine.update(m.machine);
+    j.machine = std::move(machine);
+    const std::string text = io::tournament_report_json(m.track, m.result, baseline, j);
     if (!write_output(cmd, args.json_path, text)) return kExitRuntime;
   }
   return kExitOk;
@@ -393,7 +446,25 @@ void add_tournament_command(CLI::App& app, int* code) {
   t->add_option("--race-json", args->race_json_path,
                 "With --race: write that race's full JSON log (as rapid sim --json)");
   t->add_option("--svg", args->svg_path, "With --race: write that race as an SVG picture");
-  t->callback([code, args] { *code = run_tournament_command(*args); });
+  t->add_option("--shard", args->shard,
+                "Run shard K of N (K from 0): the races k with k % N == K, the same starts as in "
+                "the whole run; needs --json (the per-race records for `tournament merge`)");
+
+  auto merge = std::make_shared<MergeArgs>();
+  CLI::App* m = t->add_subcommand(
+      "merge",
+      "Combine the --shard K/N JSON files of one tournament into the whole run's result (every "
+      "total recomputed from the races; refuses shards that do not fit together)");
+  m->add_option("shards", merge->shards, "The shards' JSON files (--shard ... --json FILE)")
+      ->required();
+  m->add_option("--json", merge->json_path,
+                "Write the merged tournament as JSON (the whole run's document)");
+  m->add_flag("--no-races", merge->no_races, "Leave the per-race records out of the JSON");
+  m->callback([code, merge] { *code = run_merge_command(*merge); });
+  t->callback([code, args, m] {
+    if (m->parsed()) return;  // `tournament merge`: its own callback ran
+    *code = run_tournament_command(*args);
+  });
 }
 
 }  // namespace rapid::cli

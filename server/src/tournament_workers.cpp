@@ -59,8 +59,8 @@ solver::Error share_failure(int j, int jobs, int pid, const std::vector<int>& ra
 }  // namespace
 
 solver::Result<std::vector<sim::RaceRecord>> run_races_in_workers(
-    std::shared_ptr<const solver::Track> track, const sim::TournamentOptions& options, int jobs,
-    const sim::TournamentProgress& progress) {
+    std::shared_ptr<const solver::Track> track, const sim::TournamentOptions& options,
+    const std::vector<int>& races, int jobs, const sim::TournamentProgress& progress) {
   const sim::TournamentOptions o = sim::resolved(options);
   const std::string exe = self_exe();
   if (exe.empty()) {
@@ -74,7 +74,7 @@ solver::Result<std::vector<sim::RaceRecord>> run_races_in_workers(
   WorkerPool pool(jobs, exe, 1, {}, {}, [&](int, const wire::RaceDone&) {
     std::lock_guard lock(mutex);
     ++done;
-    if (progress) progress(done, o.starts);
+    if (progress) progress(done, static_cast<int>(races.size()));
   });
 
   const std::string track_json = io::track_to_json(*track);
@@ -83,7 +83,10 @@ solver::Result<std::vector<sim::RaceRecord>> run_races_in_workers(
   for (int j = 0; j < jobs; ++j) {
     callers.emplace_back([&, j] {
       wire::RunRaces request{track_json, o, {}};
-      for (int k = j; k < o.starts; k += jobs) request.races.push_back(k);
+      for (std::size_t k = static_cast<std::size_t>(j); k < races.size();
+           k += static_cast<std::size_t>(jobs)) {
+        request.races.push_back(races[k]);
+      }
       const int pid = pool.pid(j);
       auto reply = pool.call(j, request, kNoTimeout);
       {

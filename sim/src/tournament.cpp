@@ -444,15 +444,49 @@ Result<std::vector<RaceRecord>> run_races_parallel(std::shared_ptr<const Track> 
   return out;
 }
 
+std::optional<Error> validate(const Shard& shard) {
+  if (shard.count < 1 || shard.count > kMaxShards) {
+    return make_error(ErrorCode::out_of_range,
+                      "shard count must be in [1, " + std::to_string(kMaxShards) + "]", "shard");
+  }
+  if (shard.index < 0 || shard.index >= shard.count) {
+    return make_error(ErrorCode::out_of_range,
+                      "shard index must be in [0, " + std::to_string(shard.count - 1) + "]",
+                      "shard");
+  }
+  return std::nullopt;
+}
+
+std::vector<int> shard_races(int starts, const Shard& shard) {
+  std::vector<int> races;
+  if (shard.count < 1 || shard.index < 0) return races;
+  for (int k = shard.index; k < starts; k += shard.count) races.push_back(k);
+  return races;
+}
+
 Result<TournamentResult> run_tournament(std::shared_ptr<const Track> track,
                                         TournamentOptions options,
-                                        const TournamentProgress& progress, int threads) {
+                                        const TournamentProgress& progress, int threads,
+                                        const Shard& shard) {
   options = resolved(std::move(options));
-  std::vector<int> all(std::max(options.starts, 0));
-  for (int k = 0; k < static_cast<int>(all.size()); ++k) all[k] = k;
-  auto races = run_races_parallel(std::move(track), options, all, threads, progress);
-  if (!races) return races.error();
-  return summarize_tournament(options, std::move(races).value());
+  if (auto bad = validate(shard)) return *bad;
+  const std::vector<int> races = shard_races(options.starts, shard);
+  auto records = run_races_parallel(std::move(track), options, races, threads, progress);
+  if (!records) return records.error();
+  return summarize_tournament(options, std::move(records).value());
+}
+
+StartPairs pair_starts(const TournamentResult& t, const TournamentResult& b) {
+  StartPairs p;
+  for (std::size_t k = 0; k < t.races.size() && k < b.races.size(); ++k) {
+    const RaceRecord& x = t.races[k];
+    const RaceRecord& y = b.races[k];
+    const bool ex = x.winner && *x.winner == x.ego, ey = y.winner && *y.winner == y.ego;
+    (ex && ey ? p.both : ex ? p.ego_only : ey ? p.baseline_only : p.neither) += 1;
+    p.per_start.push_back(StartPair{x.race, x.ego, ex, ey, static_cast<int>(x.collisions.size()),
+                                    static_cast<int>(y.collisions.size())});
+  }
+  return p;
 }
 
 bool runs_on_threads(const TournamentOptions& options) {

@@ -6,6 +6,7 @@ add_library(rapid_io
   src/svg.cpp
   src/race_log.cpp
   src/tournament_json.cpp
+  src/tournament_merge.cpp
   src/options_json.cpp
 )
 add_library(rapid::io ALIAS rapid_io)

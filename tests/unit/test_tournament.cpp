@@ -16,6 +16,7 @@
 
 #include "rapid/io/tournament_json.hpp"
 #include "rapid/sim/builtin_tracks.hpp"
+#include "support/run_cli.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -569,27 +570,8 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(solver_error.error().message.find("mumps") != std::string::npos);
 }
 
-namespace {
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-int run_cli(const std::string& args, std::string* out, std::string* err) {
-  const fs::path dir = fs::temp_directory_path();
-  const std::string tag = std::to_string(::getpid());
-  const fs::path o = dir / ("rapid_tour_out_" + tag), e = dir / ("rapid_tour_err_" + tag);
-  const std::string cmd =
-      std::string("'") + RAPID_CLI + "' " + args + " >'" + o.string() + "' 2>'" + e.string() + "'";
-  const int status = std::system(cmd.c_str());
-  *out = slurp(o);
-  *err = slurp(e);
-  fs::remove(o);
-  fs::remove(e);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-}  // namespace
+using rapid::test::run_cli;
+using rapid::test::slurp;
 
 TEST_CASE("rapid tournament: table, JSON, --jobs 2 gives the same races, bad flags exit 2") {
   const fs::path dir = fs::temp_directory_path();

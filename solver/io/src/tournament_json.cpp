@@ -126,20 +126,33 @@ std::string race_records_json(const std::vector<sim::RaceRecord>& records) {
   return out.dump();
 }
 
-solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text) {
-  try {
-    const json doc = json::parse(text);
-    if (!doc.is_array()) {
-      return solver::make_error(solver::ErrorCode::parse_error, "race records: not an array",
-                                "races");
+solver::Result<std::vector<sim::RaceRecord>> parse_race_record_array(const json& races) {
+  if (!races.is_array()) {
+    return solver::make_error(solver::ErrorCode::parse_error, "race records: not an array",
+                              "races");
+  }
+  std::vector<sim::RaceRecord> out;
+  for (std::size_t k = 0; k < races.size(); ++k) {
+    const std::string field = "races[" + std::to_string(k) + "]";
+    try {
+      out.push_back(record_from(races[k]));
+    } catch (const std::exception& e) {
+      return solver::make_error(solver::ErrorCode::parse_error,
+                                "race records: " + field + ": " + e.what(), field);
     }
-    std::vector<sim::RaceRecord> out;
-    for (const json& j : doc) out.push_back(record_from(j));
-    return out;
+  }
+  return out;
+}
+
+solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text) {
+  json doc;
+  try {
+    doc = json::parse(text);
   } catch (const std::exception& e) {
     return solver::make_error(solver::ErrorCode::parse_error,
                               std::string("race records: ") + e.what(), "races");
   }
+  return parse_race_record_array(doc);
 }
 
 namespace {
@@ -221,8 +234,33 @@ solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
   return o;
 }
 
+TournamentTrack tournament_track(const solver::Track& track, const std::string& track_label) {
+  return TournamentTrack{track.name(),    track_label.empty() ? track.name() : track_label,
+                         track.closed(),  track.length(),
+                         track.start_s(), track.finish_s()};
+}
+
+json machine_json(int jobs, sim::Parallelism parallelism) {
+  return json{{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
+              {"jobs", jobs},
+              {"parallelism", sim::to_string(parallelism)},
+#ifdef NDEBUG
+              {"build", "release"}
+#else
+              {"build", "debug"}
+#endif
+  };
+}
+
 std::string tournament_json(const solver::Track& track, const sim::TournamentResult& t,
                             const TournamentJsonOptions& options) {
+  return tournament_json(tournament_track(track, options.track_label), t, options);
+}
+
+namespace {
+
+json tournament_doc(const TournamentTrack& track, const sim::TournamentResult& t,
+                    const TournamentJsonOptions& options) {
   const sim::TournamentOptions& o = t.options;
   const solver::PlannerOptions& p = o.planner;
   const sim::StartSampling& s = o.sampling;
@@ -232,12 +270,12 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
   json out{
       {"schema", kTournamentSchema},
       {"track",
-       {{"name", track.name()},
-        {"source", options.track_label.empty() ? track.name() : options.track_label},
-        {"closed", track.closed()},
-        {"length", track.length()},
-        {"start_s", track.start_s()},
-        {"finish_s", track.finish_s()}}},
+       {{"name", track.name},
+        {"source", track.source},
+        {"closed", track.closed},
+        {"length", track.length},
+        {"start_s", track.start_s},
+        {"finish_s", track.finish_s}}},
       {"ego", solver::to_string(o.ego)},
       {"opponent", solver::to_string(o.opponent)},
       {"model", solver::to_string(o.model)},
@@ -272,22 +310,56 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
       {"solve_ms",
        {{"ego", summary_json(t.ego_solve_ms)}, {"opponent", summary_json(t.opponent_solve_ms)}}}};
   if (options.include_machine) {
-    out["machine"] = {{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
-                      {"jobs", options.jobs},
-                      {"parallelism", sim::to_string(options.parallelism)},
-#ifdef NDEBUG
-                      {"build", "release"}
-#else
-                      {"build", "debug"}
-#endif
-    };
+    out["machine"] =
+        options.machine ? *options.machine : machine_json(options.jobs, options.parallelism);
+  }
+  if (options.shard) {
+    out["shard"] = {{"index", options.shard->index},
+                    {"count", options.shard->count},
+                    {"options", tournament_options_json(o)}};
   }
   if (options.include_races) {
     json races = json::array();
-    for (const auto& r : t.races) races.push_back(race_json(r));
+    for (const auto& r : t.races) {
+      races.push_back(race_json(r));
+      if (options.shard) races.back()["solve_ms_samples"] = r.solve_ms;
+    }
     out["races"] = std::move(races);
   }
-  return out.dump(options.indent) + "\n";
+  return out;
+}
+
+}  // namespace
+
+std::string tournament_json(const TournamentTrack& track, const sim::TournamentResult& t,
+                            const TournamentJsonOptions& options) {
+  return tournament_doc(track, t, options).dump(options.indent) + "\n";
+}
+
+std::string tournament_report_json(const TournamentTrack& track, const sim::TournamentResult& t,
+                                   const sim::TournamentResult* baseline,
+                                   const TournamentJsonOptions& options) {
+  json doc = tournament_doc(track, t, options);
+  if (baseline) {
+    // The baseline block has the tournament's own keys; "pairs" compares the two start by start.
+    doc["baseline"] = tournament_doc(track, *baseline, options);
+    const sim::StartPairs p = sim::pair_starts(t, *baseline);
+    json per_start = json::array();
+    for (const sim::StartPair& s : p.per_start) {
+      per_start.push_back({{"race", s.race},
+                           {"ego_start", s.ego_start},
+                           {"ego_won", s.ego_won},
+                           {"baseline_won", s.baseline_won},
+                           {"ego_collisions", s.ego_collisions},
+                           {"baseline_collisions", s.baseline_collisions}});
+    }
+    doc["pairs"] = {{"both", p.both},
+                    {"ego_only", p.ego_only},
+                    {"baseline_only", p.baseline_only},
+                    {"neither", p.neither},
+                    {"per_start", per_start}};
+  }
+  return doc.dump(options.indent) + "\n";
 }
 
 }  // namespace rapid::io

@@ -11,8 +11,9 @@
 
 namespace rapid::server {
 
-// Races 0 .. starts - 1 of sim::resolved(options): worker j runs races j, j + N, j + 2N, ...
-// one after another (sim::run_races), records merged by race index. Races are independent and
+// The given races of sim::resolved(options) (all of them, or a shard's: sim::shard_races):
+// worker j runs races[j], races[j + N], races[j + 2N], ... one after another (sim::run_races),
+// records merged by race index. Races are independent and
 // seeded from (seed, race), so the records are run_races's in one process (solve times aside).
 // `progress` is called once per finished race (done increasing, one call at a time) from the
 // pool's threads. Must run in the `rapid` executable (it spawns itself). Errors: a worker that
@@ -20,7 +21,7 @@ namespace rapid::server {
 // tournament is the same races or none; the other workers are stopped); a worker's bad-input
 // Error keeps its code, message and field.
 solver::Result<std::vector<sim::RaceRecord>> run_races_in_workers(
-    std::shared_ptr<const solver::Track> track, const sim::TournamentOptions& options, int jobs,
-    const sim::TournamentProgress& progress = {});
+    std::shared_ptr<const solver::Track> track, const sim::TournamentOptions& options,
+    const std::vector<int>& races, int jobs, const sim::TournamentProgress& progress = {});
 
 }  // namespace rapid::server

@@ -190,11 +190,42 @@ solver::Result<std::vector<RaceRecord>> run_races_parallel(
     std::shared_ptr<const solver::Track> track, TournamentOptions options,
     const std::vector<int>& races, int threads, const TournamentProgress& progress = {});
 
-// Races 0 .. starts - 1 and their totals, on `threads` threads (run_races_parallel).
+// One of `count` parts of a tournament (`rapid tournament --shard index/count`, index from 0):
+// the races k in [0, starts) with k % count == index. A race's starts come from (seed, k) alone,
+// so race k is the same race in every shard that holds it, whatever the count, and the shards
+// 0 .. count - 1 of one tournament hold each of its races exactly once.
+struct Shard {
+  int index = 0;
+  int count = 1;  // 1: the whole tournament
+};
+inline constexpr int kMaxShards = 100000;  // as many as starts can be
+// Errors (field "shard"): count outside [1, kMaxShards], index outside [0, count).
+std::optional<solver::Error> validate(const Shard& shard);
+// The shard's races in increasing order (empty when index >= starts).
+std::vector<int> shard_races(int starts, const Shard& shard);
+
+// The races of `shard` (default: all, 0 .. starts - 1) and their totals, on `threads` threads
+// (run_races_parallel). The totals count the shard's races only; options.starts stays the
+// tournament's.
 solver::Result<TournamentResult> run_tournament(std::shared_ptr<const solver::Track> track,
                                                 TournamentOptions options,
                                                 const TournamentProgress& progress = {},
-                                                int threads = 1);
+                                                int threads = 1, const Shard& shard = {});
+
+// `--baseline-ego`: the same starts run with the ego's planner swapped, compared start by start
+// (who finished first in each run). Races are paired by position: both results hold the same
+// races in the same order.
+struct StartPair {
+  int race = 0;
+  int ego_start = 0;  // the ego's race index (its starting slot)
+  bool ego_won = false, baseline_won = false;
+  int ego_collisions = 0, baseline_collisions = 0;  // events in the race
+};
+struct StartPairs {
+  int both = 0, ego_only = 0, baseline_only = 0, neither = 0;
+  std::vector<StartPair> per_start;
+};
+StartPairs pair_starts(const TournamentResult& result, const TournamentResult& baseline);
 
 // Whether every planner the tournament makes may solve on a thread of its own:
 // solver::thread_safe of the solver of every planner options its races use. Every agent, the
