@@ -27,6 +27,8 @@ TEST_PACKAGES=(
   systemd
   # The dashboard's browser tests: Debian's chromium and Node.js (18 on Debian 12).
   chromium nodejs
+  # scripts/sweep.py --slurm against a one-node Slurm the test starts itself (slurm_sweep).
+  slurm-wlm munge
 )
 # Debian's npm is its own package; a Node.js from elsewhere (NodeSource's nodejs carries npm and
 # conflicts with Debian's) already gives the command.

@@ -12,6 +12,14 @@ sweep chooses defaults, seed 7 then reports them (README).
 
 Runs whose JSON exists are not run again (--force re-runs them). docs/sweep.md has the results.
 
+On a Slurm cluster (docs/sweep.md, "On Slurm"), --slurm N submits the same sweep as a job array
+of N tasks, task K running shard K/N of every run (`rapid tournament --shard K/N`), and a merge
+job that starts when every task succeeded (--dependency=afterok) and writes each run's JSON with
+`rapid tournament merge`: the same files the local run writes, solve times and "machine" aside.
+
+    scripts/sweep.py ... --slurm 8 --sbatch-arg=--partition=short   # submit and return
+    scripts/sweep.py ... --slurm 8 --wait        # submit, wait for the merge, print the table
+
 Protocols (as in the README's tables): T1 RAPID vs SE-IBR (Dubins, hairpin, 2.4 / 2.5 m/s),
 T1r RAPID vs reactive MPC (same), T3 RAPID vs reactive MPC (quadrotor, hairpin, 1.5 / 1.8),
 T4 RAPID vs two reactive MPC (quadrotor, narrow, 1.5 / 1.65 / 1.8).
@@ -19,6 +27,7 @@ T4 RAPID vs two reactive MPC (quadrotor, narrow, 1.5 / 1.65 / 1.8).
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 
@@ -51,18 +60,121 @@ PROTOCOLS = {
 }
 
 
-def run(args, name, flags, proto, seed):
-    path = os.path.join(args.out, f"{name}_{proto}_s{seed}.json")
-    if os.path.exists(path) and not args.force:
-        return path
+def result_path(args, name, proto, seed):
+    return os.path.join(args.out, f"{name}_{proto}_s{seed}.json")
+
+
+def tournament_cmd(args, name, proto, seed):
     starts = args.starts if proto != "T4" else args.starts_t4
-    cmd = ["nice", "-n", "10", args.rapid, "tournament", *PROTOCOLS[proto], "--starts",
-           str(starts), "--seed", str(seed), "--jobs", str(args.jobs), "--no-races", "--json",
-           path[:-5] + ".partial.json", *flags]
+    return ["nice", "-n", "10", args.rapid, "tournament", *PROTOCOLS[proto], "--starts",
+            str(starts), "--seed", str(seed), "--jobs", str(args.jobs), *GRID[name],
+            *shlex.split(args.extra_flags)]
+
+
+def execute(cmd, partial, path):
+    """Runs cmd (which writes `partial`), then moves the file to `path`."""
     print(" ".join(cmd), file=sys.stderr, flush=True)
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.replace(path[:-5] + ".partial.json", path)
+    os.replace(partial, path)
+
+
+def run(args, name, proto, seed):
+    path = result_path(args, name, proto, seed)
+    if os.path.exists(path) and not args.force:
+        return path
+    partial = path[:-5] + ".partial.json"
+    execute(tournament_cmd(args, name, proto, seed) + ["--no-races", "--json", partial], partial,
+            path)
     return path
+
+
+def runs_of(args, names):
+    return [(name, proto, seed) for name in names for proto in args.protocols.split(",")
+            for seed in args.seeds]
+
+
+def shard_path(args, name, proto, seed, k):
+    return os.path.join(args.out, "shards", f"{name}_{proto}_s{seed}.{k}of{args.slurm}.json")
+
+
+def slurm_shard_task(args, names):
+    """Array task K: shard K/N of every run that has no result yet."""
+    k = int(os.environ["SLURM_ARRAY_TASK_ID"])
+    for name, proto, seed in runs_of(args, names):
+        if os.path.exists(result_path(args, name, proto, seed)) and not args.force:
+            continue
+        path = shard_path(args, name, proto, seed, k)
+        if os.path.exists(path) and not args.force:
+            continue
+        partial = path[:-5] + ".partial.json"
+        execute(tournament_cmd(args, name, proto, seed) +
+                ["--shard", f"{k}/{args.slurm}", "--json", partial], partial, path)
+
+
+def slurm_merge_task(args, names):
+    """After every array task: each run's shards merged into the run's JSON, then the table."""
+    for name, proto, seed in runs_of(args, names):
+        path = result_path(args, name, proto, seed)
+        if os.path.exists(path) and not args.force:
+            continue
+        shards = [shard_path(args, name, proto, seed, k) for k in range(args.slurm)]
+        partial = path[:-5] + ".partial.json"
+        execute([args.rapid, "tournament", "merge", *shards, "--no-races", "--json", partial],
+                partial, path)
+    table(args, names)
+
+
+def task_argv(args, names, task):
+    """This script's command line for a Slurm task (absolute paths: tasks run elsewhere)."""
+    argv = [sys.executable, os.path.abspath(__file__), "--rapid", args.rapid, "--seeds",
+            ",".join(str(s) for s in args.seeds), "--starts", str(args.starts), "--starts-t4",
+            str(args.starts_t4), "--jobs", str(args.jobs), "--out", args.out, "--only",
+            ",".join(names), "--protocols", args.protocols, f"--extra-flags={args.extra_flags}",
+            "--slurm", str(args.slurm), "--slurm-task", task]
+    return argv + (["--force"] if args.force else [])
+
+
+def slurm_submit(args, names):
+    """The array (one shard per task) and the merge job after it; returns the merge's exit code
+    with --wait, else 0 once both are queued."""
+    logs = os.path.join(args.out, "slurm")
+    os.makedirs(logs, exist_ok=True)
+    os.makedirs(os.path.join(args.out, "shards"), exist_ok=True)
+    common = ["--parsable", "--chdir", os.getcwd(), *args.sbatch_arg]
+    array = subprocess.run(
+        ["sbatch", *common, f"--array=0-{args.slurm - 1}", "--job-name", "rapid-sweep",
+         "--cpus-per-task", str(args.jobs), "--output", os.path.join(logs, "shard_%A_%a.log"),
+         "--wrap", shlex.join(task_argv(args, names, "shard"))],
+        check=True, stdout=subprocess.PIPE, text=True).stdout.strip().split(";")[0]
+    print(f"submitted job array {array} ({args.slurm} tasks)", file=sys.stderr, flush=True)
+    merge_cmd = ["sbatch", *common, f"--dependency=afterok:{array}", "--kill-on-invalid-dep=yes",
+                 "--job-name", "rapid-sweep-merge", "--output",
+                 os.path.join(logs, f"merge_{array}.log"),
+                 "--wrap", shlex.join(task_argv(args, names, "merge"))]
+    if not args.wait:
+        merge = subprocess.run(merge_cmd, check=True, stdout=subprocess.PIPE,
+                               text=True).stdout.strip()
+        print(f"submitted merge job {merge} (after {array}); the table: the same command with "
+              f"--table, or {os.path.join(logs, f'merge_{array}.log')}", file=sys.stderr)
+        return 0
+    # sbatch --wait returns when the merge job ends, with its exit code. A failed array task
+    # cancels the merge before it starts (--kill-on-invalid-dep), and then sbatch --wait
+    # exits 0: the results the merge writes are the verdict, the job's state the explanation.
+    done = subprocess.run(merge_cmd[:1] + ["--wait"] + merge_cmd[1:], stdout=subprocess.PIPE,
+                          text=True)
+    merge = done.stdout.strip()
+    state = subprocess.run(["scontrol", "show", "job", "-o", merge], stdout=subprocess.PIPE,
+                           stderr=subprocess.DEVNULL, text=True).stdout
+    state = next((w.split("=", 1)[1] for w in state.split() if w.startswith("JobState=")), "?")
+    missing = [result_path(args, *r) for r in runs_of(args, names)
+               if not os.path.exists(result_path(args, *r))]
+    print(f"merge job {merge} (after {array}) ended {state}, exit {done.returncode}",
+          file=sys.stderr, flush=True)
+    if done.returncode == 0 and missing:
+        print(f"no result for {len(missing)} runs (a shard task failed? logs in {logs})",
+              file=sys.stderr)
+        return 1
+    return done.returncode
 
 
 def pooled(args, name, proto):
@@ -130,6 +242,16 @@ def main():
     ap.add_argument("--protocols", default="T1,T1r,T3,T4")
     ap.add_argument("--table", action="store_true", help="only print the table")
     ap.add_argument("--force", action="store_true", help="re-run existing results")
+    ap.add_argument("--extra-flags", default="",
+                    help="more `rapid tournament` flags for every run, e.g. "
+                         "--extra-flags='--max-steps 200' (with '=')")
+    ap.add_argument("--slurm", type=int, default=0, metavar="N",
+                    help="submit as a Slurm job array of N shard tasks and a merge job")
+    ap.add_argument("--sbatch-arg", action="append", default=[],
+                    help="passed to both sbatch calls (repeat), e.g. --sbatch-arg=--partition=x")
+    ap.add_argument("--wait", action="store_true",
+                    help="with --slurm: wait for the merge job, then print the table")
+    ap.add_argument("--slurm-task", choices=["shard", "merge"], help=argparse.SUPPRESS)
     args = ap.parse_args()
     args.seeds = [int(s) for s in args.seeds.split(",")]
     if 7 in args.seeds:
@@ -138,12 +260,24 @@ def main():
     for n in names:
         if n not in GRID:
             sys.exit(f"unknown grid entry {n} (known: {', '.join(GRID)})")
+    if args.slurm < 0 or (args.slurm_task and args.slurm < 1):
+        sys.exit("--slurm N needs N >= 1")
     os.makedirs(args.out, exist_ok=True)
-    if not args.table:
-        for name in names:
-            for proto in args.protocols.split(","):
-                for seed in args.seeds:
-                    run(args, name, GRID[name], proto, seed)
+    if args.slurm_task == "shard":
+        return slurm_shard_task(args, names)
+    if args.slurm_task == "merge":
+        return slurm_merge_task(args, names)
+    if args.slurm and not args.table:
+        # Paths the tasks can use from wherever they run.
+        args.out = os.path.abspath(args.out)
+        if os.sep in args.rapid:
+            args.rapid = os.path.abspath(args.rapid)
+        code = slurm_submit(args, names)
+        if code != 0 or not args.wait:
+            sys.exit(code)
+    elif not args.table:
+        for name, proto, seed in runs_of(args, names):
+            run(args, name, proto, seed)
     table(args, names)
 
 

@@ -106,6 +106,13 @@ add_test(NAME deploy_unit COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/che
                                   $<TARGET_FILE:rapid>)
 set_tests_properties(deploy_unit PROPERTIES TIMEOUT 300)
 
+# scripts/sweep.py --slurm on a real one-node Slurm the test starts (munged, slurmctld, slurmd
+# from Debian's munge and slurm-wlm, installed by scripts/install_deps.sh --tests): the merged
+# JSON of a two-task job array equals the local sweep's. Skipped (77) only when they are absent.
+add_test(NAME slurm_sweep COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_sweep.py
+                                  --rapid $<TARGET_FILE:rapid>)
+set_tests_properties(slurm_sweep PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 180)
+
 # Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
 # installs chromium and Node.js with apt and playwright-core with npm ci when missing).
 add_test(NAME browser COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh)
