@@ -34,6 +34,10 @@ SWEEP_ARGS = ["--only", "base,sm0.2", "--protocols", "T1r", "--seeds", "11", "--
               "--jobs", "1", "--extra-flags=--start-speed 1.0"]
 
 
+# The daemons are in /usr/sbin, which a non-login PATH may lack.
+os.environ["PATH"] = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
