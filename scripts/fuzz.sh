@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The libFuzzer targets of fuzz/ (request bodies, WebSocket messages, request targets and query
-# strings, track files, config), built
+# strings, track files, config, tournament shards for `rapid tournament merge`), built
 # by preset "fuzz" (clang, ASan + UBSan, build/fuzz; only the targets and what they link):
 #
 #   scripts/fuzz.sh check     # scripts/test.sh's fuzz step: every committed corpus and regression
@@ -21,7 +21,8 @@ if [ "${1:-}" = check ]; then
 fi
 seconds="${1:-60}"
 status=0
-for t in fuzz_request_bodies fuzz_ws_messages fuzz_request_target fuzz_track_files fuzz_config; do
+for t in fuzz_request_bodies fuzz_ws_messages fuzz_request_target fuzz_track_files fuzz_config \
+  fuzz_tournament_shards; do
   corpus="${t#fuzz_}"
   fuzz/run.sh long "build/fuzz/fuzz/$t" "fuzz/corpus/$corpus" "build/fuzz/fuzz/work/$corpus" \
     "$seconds" || status=1

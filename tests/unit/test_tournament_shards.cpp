@@ -198,6 +198,14 @@ TEST_CASE("rapid tournament merge refuses shards that do not fit together, namin
     d["races"][0]["race"] = 2;  // a race of shard 0/2 in shard 1/2
     std::ofstream(dir.file("moved")) << d.dump();
     refused(s0 + " " + dir.file("moved"), "race 2 does not belong in shard 1/2");
+    d = json::parse(slurp(s1));
+    d["races"][0]["fallbacks"] = json::array({0});  // two agents, one count
+    std::ofstream(dir.file("short")) << d.dump();
+    refused(s0 + " " + dir.file("short"), "race 1: its per-agent lists do not have one entry");
+    d = json::parse(slurp(s1));
+    d["schema"] = 1;
+    std::ofstream(dir.file("schema")) << d.dump();
+    refused(s0 + " " + dir.file("schema"), "not a tournament");
   }
   REQUIRE(run_cli(kTournament + "--seed 11 --json " + dir.file("whole"), &out, &err) == 0);
   refused(s0 + " " + dir.file("whole"), "not a shard");

@@ -79,12 +79,28 @@ std::string value_at(const json& j, const std::string& path) {
   return at->dump();
 }
 
+// What the totals index by agent must have one entry per agent (a hand-edited file might not).
+std::optional<std::string> record_problem(const sim::RaceRecord& r, int agents) {
+  const std::size_t n = static_cast<std::size_t>(agents);
+  const bool sized = r.planners.size() == n && r.v_max.size() == n &&
+                     r.initial_states.size() == n && r.initial_s.size() == n &&
+                     r.finish_time.size() == n && r.fallbacks.size() == n &&
+                     r.failed_plans.size() == n && r.offtrack_steps.size() == n &&
+                     r.clamped_controls.size() == n && r.solve_ms.size() == n;
+  if (!sized) return "its per-agent lists do not have one entry per agent";
+  if (r.ego != sim::ego_slot(r.race, agents)) return "its ego is not in the race's slot";
+  if (r.winner && (*r.winner < 0 || *r.winner >= agents)) return "its winner is no agent";
+  return std::nullopt;
+}
+
 solver::Result<Part> read_part(const json& doc, const std::string& name,
                                const std::string& prefix) {
   auto fail = [&](ErrorCode code, const std::string& what, const std::string& field) {
     return make_error(code, name + ": " + what, prefix + field);
   };
-  if (!doc.is_object() || doc.value("schema", "") != kTournamentSchema) {
+  const auto schema = doc.is_object() ? doc.find("schema") : doc.end();
+  if (!doc.is_object() || schema == doc.end() || !schema->is_string() ||
+      *schema != kTournamentSchema) {
     return fail(
         ErrorCode::parse_error,
         std::string("not a tournament (") + prefix + "schema is not " + kTournamentSchema + ")",
@@ -151,6 +167,9 @@ solver::Result<Part> read_part(const json& doc, const std::string& name,
                       std::to_string(part.shard.count) + " == " + std::to_string(part.shard.index) +
                       ")",
                   "races");
+    }
+    if (auto problem = record_problem(r, part.options.agents)) {
+      return fail(ErrorCode::parse_error, race + ": " + *problem, "races");
     }
     if (r.seed != sim::race_seed(part.options.seed, r.race)) {
       return fail(
