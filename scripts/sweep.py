@@ -267,7 +267,9 @@ def main():
         return slurm_shard_task(args, names)
     if args.slurm_task == "merge":
         return slurm_merge_task(args, names)
-    if args.slurm and not args.table:
+    pending = [r for r in runs_of(args, names) if args.force or
+               not os.path.exists(result_path(args, *r))]
+    if args.slurm and not args.table and pending:
         # Paths the tasks can use from wherever they run.
         args.out = os.path.abspath(args.out)
         if os.sep in args.rapid:
