@@ -203,6 +203,15 @@ TEST_CASE("rapid tournament merge refuses shards that do not fit together, namin
     std::ofstream(dir.file("short")) << d.dump();
     refused(s0 + " " + dir.file("short"), "race 1: its per-agent lists do not have one entry");
     d = json::parse(slurp(s1));
+    d["races"][0]["fallbacks"] = json::array({0, 1000000});  // more fallbacks than steps
+    std::ofstream(dir.file("many")) << d.dump();
+    refused(s0 + " " + dir.file("many"), "its per-agent counts are not in [0, steps]");
+    d = json::parse(slurp(s1));
+    d["races"][0]["seed"] = 1.8e20;  // a float where an integer belongs (the fuzzer's find)
+    d["races"][1]["race"] = 3.5;
+    std::ofstream(dir.file("float")) << d.dump();
+    refused(s0 + " " + dir.file("float"), "races[0]");
+    d = json::parse(slurp(s1));
     d["schema"] = 1;
     std::ofstream(dir.file("schema")) << d.dump();
     refused(s0 + " " + dir.file("schema"), "not a tournament");

@@ -74,15 +74,37 @@ Eigen::VectorXd vector_from(const json& j) {
   return v;
 }
 
+// Integers read strictly: json's get<int>() of a float (or of an integer beyond int) converts
+// out of range, undefined behaviour (found by fuzz_tournament_shards).
+int int_from(const json& j) {
+  if (j.is_number_unsigned() && j.get<std::uint64_t>() <= 2147483647ULL) {
+    return static_cast<int>(j.get<std::uint64_t>());
+  }
+  if (j.is_number_integer() && !j.is_number_unsigned()) {
+    const std::int64_t v = j.get<std::int64_t>();
+    if (v >= -2147483648LL && v <= 2147483647LL) return static_cast<int>(v);
+  }
+  throw std::invalid_argument("expected an integer in int's range, got " + j.dump());
+}
+
+std::vector<int> ints_from(const json& j) {
+  if (!j.is_array()) throw std::invalid_argument("expected an array of integers");
+  std::vector<int> out;
+  for (const json& x : j) out.push_back(int_from(x));
+  return out;
+}
+
 std::optional<int> optional_int_from(const json& j) {
-  return j.is_null() ? std::nullopt : std::optional<int>(j.get<int>());
+  return j.is_null() ? std::nullopt : std::optional<int>(int_from(j));
 }
 
 sim::RaceRecord record_from(const json& j) {
   sim::RaceRecord r;
-  r.race = j.at("race").get<int>();
-  r.seed = j.at("seed").get<std::uint64_t>();
-  r.ego = j.at("ego").get<int>();
+  r.race = int_from(j.at("race"));
+  const json& seed = j.at("seed");
+  if (!seed.is_number_unsigned()) throw std::invalid_argument("seed: expected an integer >= 0");
+  r.seed = seed.get<std::uint64_t>();
+  r.ego = int_from(j.at("ego"));
   for (const json& p : j.at("planners")) {
     solver::PlannerKind kind;
     if (!solver::parse_planner_kind(p.get<std::string>(), &kind)) {
@@ -94,21 +116,20 @@ sim::RaceRecord record_from(const json& j) {
   for (const json& x : j.at("initial_states")) r.initial_states.push_back(vector_from(x));
   r.initial_s = j.at("initial_s").get<std::vector<double>>();
   r.winner = optional_int_from(j.at("winner"));
-  r.order = j.at("order").get<std::vector<int>>();
+  r.order = ints_from(j.at("order"));
   for (const json& t : j.at("finish_time")) {
     r.finish_time.push_back(t.is_null() ? std::nullopt : std::optional<double>(t.get<double>()));
   }
-  r.fallbacks = j.at("fallbacks").get<std::vector<int>>();
-  r.failed_plans = j.at("failed_plans").get<std::vector<int>>();
-  r.offtrack_steps = j.at("offtrack_steps").get<std::vector<int>>();
-  r.clamped_controls = j.at("clamped_controls").get<std::vector<int>>();
+  r.fallbacks = ints_from(j.at("fallbacks"));
+  r.failed_plans = ints_from(j.at("failed_plans"));
+  r.offtrack_steps = ints_from(j.at("offtrack_steps"));
+  r.clamped_controls = ints_from(j.at("clamped_controls"));
   for (const json& c : j.at("collisions")) {
-    r.collisions.push_back(sim::RaceCollision{c.at("step").get<int>(), c.at("time").get<double>(),
-                                              c.at("a").get<int>(), c.at("b").get<int>(),
-                                              c.at("distance").get<double>(),
-                                              optional_int_from(c.at("caused_by"))});
+    r.collisions.push_back(sim::RaceCollision{
+        int_from(c.at("step")), c.at("time").get<double>(), int_from(c.at("a")),
+        int_from(c.at("b")), c.at("distance").get<double>(), optional_int_from(c.at("caused_by"))});
   }
-  r.steps = j.at("steps").get<int>();
+  r.steps = int_from(j.at("steps"));
   r.stalled = j.at("stalled").get<bool>();
   r.solve_ms = j.at("solve_ms_samples").get<std::vector<std::vector<double>>>();
   return r;

@@ -88,6 +88,13 @@ std::optional<std::string> record_problem(const sim::RaceRecord& r, int agents) 
                      r.failed_plans.size() == n && r.offtrack_steps.size() == n &&
                      r.clamped_controls.size() == n && r.solve_ms.size() == n;
   if (!sized) return "its per-agent lists do not have one entry per agent";
+  if (r.steps < 0) return "its steps are negative";
+  for (const std::vector<int>* counts :
+       {&r.fallbacks, &r.failed_plans, &r.offtrack_steps, &r.clamped_controls}) {
+    for (int c : *counts) {
+      if (c < 0 || c > r.steps) return "its per-agent counts are not in [0, steps]";
+    }
+  }
   if (r.ego != sim::ego_slot(r.race, agents)) return "its ego is not in the race's slot";
   if (r.winner && (*r.winner < 0 || *r.winner >= agents)) return "its winner is no agent";
   return std::nullopt;
@@ -319,6 +326,22 @@ solver::Result<MergedTournament> merge_tournament_shards(
                       "races " + race_list(missing) + " of the tournament's " +
                           std::to_string(starts) + " starts are in no shard given" + which,
                       "races");
+  }
+
+  // Each per-agent count is at most the race's steps: with the steps of all races within int,
+  // no total overflows.
+  for (bool baseline : {false, true}) {
+    long long steps = 0;
+    for (const File& f : files) {
+      if (baseline && !f.baseline) continue;
+      for (const sim::RaceRecord& r : (baseline ? *f.baseline : f.main).races) {
+        steps += static_cast<long long>(r.steps) * static_cast<long long>(r.planners.size());
+      }
+    }
+    if (steps > 2147483647LL) {
+      return make_error(ErrorCode::invalid_argument,
+                        "the races' steps add up beyond what the totals can count", "races");
+    }
   }
 
   // The totals: the whole run's own code over the races in race order.
