@@ -1,6 +1,7 @@
 #include "rapid/io/tournament_merge.hpp"
 
 #include <algorithm>
+#include <cstdint>
 #include <map>
 #include <set>
 #include <string>
@@ -126,7 +127,14 @@ solver::Result<Part> read_part(const json& doc, const std::string& name,
     return fail(ErrorCode::parse_error,
                 "'" + prefix + "shard' needs an integer index and count and the options", "shard");
   }
-  part.shard = sim::Shard{(*shard)["index"].get<int>(), (*shard)["count"].get<int>()};
+  // Beyond kMaxShards (or int) is out of range either way: -1 fails validate.
+  auto small = [](const json& v) {
+    const std::int64_t x = v.is_number_unsigned() && v.get<std::uint64_t>() > 2147483647ULL
+                               ? -1
+                               : v.get<std::int64_t>();
+    return x >= 0 && x <= sim::kMaxShards ? static_cast<int>(x) : -1;
+  };
+  part.shard = sim::Shard{small((*shard)["index"]), small((*shard)["count"])};
   if (auto bad = sim::validate(part.shard)) {
     return fail(ErrorCode::parse_error, bad->message, "shard");
   }
