@@ -25,6 +25,7 @@ rapid_add_test(test_simulator)
 rapid_add_test(test_cli)
 rapid_add_test(test_seibr)
 rapid_add_test(test_tournament)
+rapid_add_test(test_tournament_shards)
 rapid_add_test(test_judge)
 target_link_libraries(test_judge PRIVATE rapid::corpus)
 target_compile_definitions(test_judge PRIVATE RAPID_CORPUS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/corpus")
@@ -40,6 +41,7 @@ target_compile_definitions(test_derivatives PRIVATE RAPID_CORPUS_DIR="${CMAKE_CU
 target_link_libraries(test_certificate PRIVATE PkgConfig::IPOPT)
 add_dependencies(test_cli rapid)
 add_dependencies(test_tournament rapid)
+add_dependencies(test_tournament_shards rapid)
 
 # The store links no solver: its own executable. SQLite directly too, to tamper with files.
 find_package(SQLite3 REQUIRED)
@@ -104,6 +106,13 @@ set_tests_properties(integration PROPERTIES
 add_test(NAME deploy_unit COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/check_unit.py
                                   $<TARGET_FILE:rapid>)
 set_tests_properties(deploy_unit PROPERTIES TIMEOUT 300)
+
+# scripts/sweep.py --slurm on a real one-node Slurm the test starts (munged, slurmctld, slurmd
+# from Debian's munge and slurm-wlm, installed by scripts/install_deps.sh --tests): the merged
+# JSON of a two-task job array equals the local sweep's. Skipped (77) only when they are absent.
+add_test(NAME slurm_sweep COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_sweep.py
+                                  --rapid $<TARGET_FILE:rapid>)
+set_tests_properties(slurm_sweep PROPERTIES LABELS slurm SKIP_RETURN_CODE 77 TIMEOUT 180)
 
 # Browser tests of the dashboard: Debian's chromium driven by playwright-core (tests/browser/run.sh
 # installs chromium and Node.js with apt and playwright-core with npm ci when missing).

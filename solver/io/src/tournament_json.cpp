@@ -78,15 +78,37 @@ Eigen::VectorXd vector_from(const json& j) {
   return v;
 }
 
+// Integers read strictly: json's get<int>() of a float (or of an integer beyond int) converts
+// out of range, undefined behaviour (found by fuzz_tournament_shards).
+int int_from(const json& j) {
+  if (j.is_number_unsigned() && j.get<std::uint64_t>() <= 2147483647ULL) {
+    return static_cast<int>(j.get<std::uint64_t>());
+  }
+  if (j.is_number_integer() && !j.is_number_unsigned()) {
+    const std::int64_t v = j.get<std::int64_t>();
+    if (v >= -2147483648LL && v <= 2147483647LL) return static_cast<int>(v);
+  }
+  throw std::invalid_argument("expected an integer in int's range, got " + j.dump());
+}
+
+std::vector<int> ints_from(const json& j) {
+  if (!j.is_array()) throw std::invalid_argument("expected an array of integers");
+  std::vector<int> out;
+  for (const json& x : j) out.push_back(int_from(x));
+  return out;
+}
+
 std::optional<int> optional_int_from(const json& j) {
-  return j.is_null() ? std::nullopt : std::optional<int>(j.get<int>());
+  return j.is_null() ? std::nullopt : std::optional<int>(int_from(j));
 }
 
 sim::RaceRecord record_from(const json& j) {
   sim::RaceRecord r;
-  r.race = j.at("race").get<int>();
-  r.seed = j.at("seed").get<std::uint64_t>();
-  r.ego = j.at("ego").get<int>();
+  r.race = int_from(j.at("race"));
+  const json& seed = j.at("seed");
+  if (!seed.is_number_unsigned()) throw std::invalid_argument("seed: expected an integer >= 0");
+  r.seed = seed.get<std::uint64_t>();
+  r.ego = int_from(j.at("ego"));
   for (const json& p : j.at("planners")) {
     solver::PlannerKind kind;
     if (!solver::parse_planner_kind(p.get<std::string>(), &kind)) {
@@ -98,26 +120,29 @@ sim::RaceRecord record_from(const json& j) {
   for (const json& x : j.at("initial_states")) r.initial_states.push_back(vector_from(x));
   r.initial_s = j.at("initial_s").get<std::vector<double>>();
   r.winner = optional_int_from(j.at("winner"));
-  r.order = j.at("order").get<std::vector<int>>();
+  r.order = ints_from(j.at("order"));
   for (const json& t : j.at("finish_time")) {
     r.finish_time.push_back(t.is_null() ? std::nullopt : std::optional<double>(t.get<double>()));
   }
-  r.fallbacks = j.at("fallbacks").get<std::vector<int>>();
-  r.failed_plans = j.at("failed_plans").get<std::vector<int>>();
-  r.offtrack_steps = j.at("offtrack_steps").get<std::vector<int>>();
-  r.clamped_controls = j.at("clamped_controls").get<std::vector<int>>();
+  r.fallbacks = ints_from(j.at("fallbacks"));
+  r.failed_plans = ints_from(j.at("failed_plans"));
+  r.offtrack_steps = ints_from(j.at("offtrack_steps"));
+  r.clamped_controls = ints_from(j.at("clamped_controls"));
   for (const json& c : j.at("collisions")) {
-    r.collisions.push_back(sim::RaceCollision{c.at("step").get<int>(), c.at("time").get<double>(),
-                                              c.at("a").get<int>(), c.at("b").get<int>(),
-                                              c.at("distance").get<double>(),
-                                              optional_int_from(c.at("caused_by"))});
+    r.collisions.push_back(sim::RaceCollision{
+        int_from(c.at("step")), c.at("time").get<double>(), int_from(c.at("a")),
+        int_from(c.at("b")), c.at("distance").get<double>(), optional_int_from(c.at("caused_by"))});
   }
-  r.steps = j.at("steps").get<int>();
+  r.steps = int_from(j.at("steps"));
   r.stalled = j.at("stalled").get<bool>();
   r.solve_ms = j.at("solve_ms_samples").get<std::vector<std::vector<double>>>();
-  r.selections = j.at("selections").get<std::vector<int>>();
-  r.selection_switches = j.at("selection_switches").get<std::vector<int>>();
-  r.chosen_starts = j.at("chosen_starts").get<std::vector<std::array<int, 4>>>();
+  r.selections = ints_from(j.at("selections"));
+  r.selection_switches = ints_from(j.at("selection_switches"));
+  for (const json& c : j.at("chosen_starts")) {
+    const std::vector<int> kinds = ints_from(c);
+    if (kinds.size() != 4) throw std::invalid_argument("chosen_starts: 4 counts per agent");
+    r.chosen_starts.push_back({kinds[0], kinds[1], kinds[2], kinds[3]});
+  }
   r.selection_ms = j.at("selection_ms_samples").get<std::vector<std::vector<double>>>();
   return r;
 }
@@ -135,20 +160,33 @@ std::string race_records_json(const std::vector<sim::RaceRecord>& records) {
   return out.dump();
 }
 
-solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text) {
-  try {
-    const json doc = json::parse(text);
-    if (!doc.is_array()) {
-      return solver::make_error(solver::ErrorCode::parse_error, "race records: not an array",
-                                "races");
+solver::Result<std::vector<sim::RaceRecord>> parse_race_record_array(const json& races) {
+  if (!races.is_array()) {
+    return solver::make_error(solver::ErrorCode::parse_error, "race records: not an array",
+                              "races");
+  }
+  std::vector<sim::RaceRecord> out;
+  for (std::size_t k = 0; k < races.size(); ++k) {
+    const std::string field = "races[" + std::to_string(k) + "]";
+    try {
+      out.push_back(record_from(races[k]));
+    } catch (const std::exception& e) {
+      return solver::make_error(solver::ErrorCode::parse_error,
+                                "race records: " + field + ": " + e.what(), field);
     }
-    std::vector<sim::RaceRecord> out;
-    for (const json& j : doc) out.push_back(record_from(j));
-    return out;
+  }
+  return out;
+}
+
+solver::Result<std::vector<sim::RaceRecord>> parse_race_records(std::string_view text) {
+  json doc;
+  try {
+    doc = json::parse(text);
   } catch (const std::exception& e) {
     return solver::make_error(solver::ErrorCode::parse_error,
                               std::string("race records: ") + e.what(), "races");
   }
+  return parse_race_record_array(doc);
 }
 
 namespace {
@@ -234,6 +272,24 @@ solver::Result<sim::TournamentOptions> parse_tournament_options(const json& j) {
   return o;
 }
 
+TournamentTrack tournament_track(const solver::Track& track, const std::string& track_label) {
+  return TournamentTrack{track.name(),    track_label.empty() ? track.name() : track_label,
+                         track.closed(),  track.length(),
+                         track.start_s(), track.finish_s()};
+}
+
+json machine_json(int jobs, sim::Parallelism parallelism) {
+  return json{{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
+              {"jobs", jobs},
+              {"parallelism", sim::to_string(parallelism)},
+#ifdef NDEBUG
+              {"build", "release"}
+#else
+              {"build", "debug"}
+#endif
+  };
+}
+
 namespace {
 
 // The ego's equilibrium selection over the tournament: executed starts by kind, switches.
@@ -252,6 +308,13 @@ json equilibrium_json(const sim::TournamentResult& t) {
 
 std::string tournament_json(const solver::Track& track, const sim::TournamentResult& t,
                             const TournamentJsonOptions& options) {
+  return tournament_json(tournament_track(track, options.track_label), t, options);
+}
+
+namespace {
+
+json tournament_doc(const TournamentTrack& track, const sim::TournamentResult& t,
+                    const TournamentJsonOptions& options) {
   const sim::TournamentOptions& o = t.options;
   const solver::PlannerOptions& p = o.planner;
   const sim::StartSampling& s = o.sampling;
@@ -261,12 +324,12 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
   json out{
       {"schema", kTournamentSchema},
       {"track",
-       {{"name", track.name()},
-        {"source", options.track_label.empty() ? track.name() : options.track_label},
-        {"closed", track.closed()},
-        {"length", track.length()},
-        {"start_s", track.start_s()},
-        {"finish_s", track.finish_s()}}},
+       {{"name", track.name},
+        {"source", track.source},
+        {"closed", track.closed},
+        {"length", track.length},
+        {"start_s", track.start_s},
+        {"finish_s", track.finish_s}}},
       {"ego", solver::to_string(o.ego)},
       {"opponent", solver::to_string(o.opponent)},
       {"model", solver::to_string(o.model)},
@@ -303,22 +366,56 @@ std::string tournament_json(const solver::Track& track, const sim::TournamentRes
        {{"ego", summary_json(t.ego_solve_ms)}, {"opponent", summary_json(t.opponent_solve_ms)}}},
       {"equilibrium", equilibrium_json(t)}};
   if (options.include_machine) {
-    out["machine"] = {{"nproc", static_cast<int>(std::thread::hardware_concurrency())},
-                      {"jobs", options.jobs},
-                      {"parallelism", sim::to_string(options.parallelism)},
-#ifdef NDEBUG
-                      {"build", "release"}
-#else
-                      {"build", "debug"}
-#endif
-    };
+    out["machine"] =
+        options.machine ? *options.machine : machine_json(options.jobs, options.parallelism);
+  }
+  if (options.shard) {
+    out["shard"] = {{"index", options.shard->index},
+                    {"count", options.shard->count},
+                    {"options", tournament_options_json(o)}};
   }
   if (options.include_races) {
     json races = json::array();
-    for (const auto& r : t.races) races.push_back(race_json(r));
+    for (const auto& r : t.races) {
+      races.push_back(race_json(r));
+      if (options.shard) races.back()["solve_ms_samples"] = r.solve_ms;
+    }
     out["races"] = std::move(races);
   }
-  return out.dump(options.indent) + "\n";
+  return out;
+}
+
+}  // namespace
+
+std::string tournament_json(const TournamentTrack& track, const sim::TournamentResult& t,
+                            const TournamentJsonOptions& options) {
+  return tournament_doc(track, t, options).dump(options.indent) + "\n";
+}
+
+std::string tournament_report_json(const TournamentTrack& track, const sim::TournamentResult& t,
+                                   const sim::TournamentResult* baseline,
+                                   const TournamentJsonOptions& options) {
+  json doc = tournament_doc(track, t, options);
+  if (baseline) {
+    // The baseline block has the tournament's own keys; "pairs" compares the two start by start.
+    doc["baseline"] = tournament_doc(track, *baseline, options);
+    const sim::StartPairs p = sim::pair_starts(t, *baseline);
+    json per_start = json::array();
+    for (const sim::StartPair& s : p.per_start) {
+      per_start.push_back({{"race", s.race},
+                           {"ego_start", s.ego_start},
+                           {"ego_won", s.ego_won},
+                           {"baseline_won", s.baseline_won},
+                           {"ego_collisions", s.ego_collisions},
+                           {"baseline_collisions", s.baseline_collisions}});
+    }
+    doc["pairs"] = {{"both", p.both},
+                    {"ego_only", p.ego_only},
+                    {"baseline_only", p.baseline_only},
+                    {"neither", p.neither},
+                    {"per_start", per_start}};
+  }
+  return doc.dump(options.indent) + "\n";
 }
 
 }  // namespace rapid::io
