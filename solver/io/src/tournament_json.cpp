@@ -149,14 +149,22 @@ sim::RaceRecord record_from(const json& j) {
 
 }  // namespace
 
+namespace {
+
+// A race record with its raw time samples: what record_from reads back (a worker's records, a
+// shard's races), so that totals over the samples come out as the whole run's.
+json race_json_with_samples(const sim::RaceRecord& r) {
+  json j = race_json(r);
+  j["solve_ms_samples"] = r.solve_ms;
+  j["selection_ms_samples"] = r.selection_ms;
+  return j;
+}
+
+}  // namespace
+
 std::string race_records_json(const std::vector<sim::RaceRecord>& records) {
   json out = json::array();
-  for (const auto& r : records) {
-    json j = race_json(r);
-    j["solve_ms_samples"] = r.solve_ms;
-    j["selection_ms_samples"] = r.selection_ms;
-    out.push_back(std::move(j));
-  }
+  for (const auto& r : records) out.push_back(race_json_with_samples(r));
   return out.dump();
 }
 
@@ -376,10 +384,8 @@ json tournament_doc(const TournamentTrack& track, const sim::TournamentResult& t
   }
   if (options.include_races) {
     json races = json::array();
-    for (const auto& r : t.races) {
-      races.push_back(race_json(r));
-      if (options.shard) races.back()["solve_ms_samples"] = r.solve_ms;
-    }
+    for (const auto& r : t.races)
+      races.push_back(options.shard ? race_json_with_samples(r) : race_json(r));
     out["races"] = std::move(races);
   }
   return out;
