@@ -50,22 +50,28 @@ class Turtle {
   double x_, y_, th_, w_;
 };
 
-TrackSpec oval() {
-  // Starts in the middle of the bottom straight so the grid behind s = 0 is straight too.
-  Turtle t(7.5, 0.0, 0.0, 1.25);
-  t.straight(7.5);
-  t.arc(5.0, 180);
-  t.straight(15.0);
-  t.arc(5.0, 180);
-  t.straight(7.5);
+// A stadium: two straights and two half-circle turns, closed, one lap, starting at (x0, y0) in
+// the middle of the bottom straight, heading +x (so the grid behind s = 0 is straight too).
+TrackSpec stadium(const std::string& name, double x0, double y0, double radius, double straight,
+                  double half_width) {
+  Turtle t(x0, y0, 0.0, half_width);
+  t.straight(0.5 * straight);
+  t.arc(radius, 180);
+  t.straight(straight);
+  t.arc(radius, 180);
+  t.straight(0.5 * straight);
   TrackSpec spec;
-  spec.name = "oval";
+  spec.name = name;
   spec.points = std::move(t.points);
   spec.points.pop_back();  // back at the first point
   spec.closed = true;
   spec.start_s = 0.0;
   spec.laps = 1;
   return spec;
+}
+
+TrackSpec oval() {
+  return stadium("oval", 7.5, 0.0, 5.0, 15.0, 1.25);
 }
 
 // 3 m grid + 7 m straight, a right hairpin of radius 2.25 m, a short straight back, a left-right
@@ -93,20 +99,7 @@ TrackSpec hairpin_layout(const std::string& name, double half_width) {
 // half-width 0.45 m.
 TrackSpec lab_layout(const std::string& name, double half_width) {
   constexpr double kRadius = 1.4, kStraight = 2.0;
-  Turtle t(0.0, -kRadius, 0.0, half_width);
-  t.straight(0.5 * kStraight);
-  t.arc(kRadius, 180);
-  t.straight(kStraight);
-  t.arc(kRadius, 180);
-  t.straight(0.5 * kStraight);
-  TrackSpec spec;
-  spec.name = name;
-  spec.points = std::move(t.points);
-  spec.points.pop_back();  // back at the first point
-  spec.closed = true;
-  spec.start_s = 0.0;
-  spec.laps = 1;
-  return spec;
+  return stadium(name, 0.0, -kRadius, kRadius, kStraight, half_width);
 }
 
 }  // namespace
