@@ -29,6 +29,7 @@ std::string flag_for_field(const std::string& field) {
       {"dt", "--dt"},
       {"d_min", "--d-min"},
       {"safety_margin", "--safety-margin"},
+      {"track_margin", "--track-margin"},
       {"alpha_active", "--alpha-active"},
       {"alpha_inactive", "--alpha-inactive"},
       {"active_threshold_m2", "--active-threshold-m2"},
@@ -182,6 +183,10 @@ void add_planner_flags(CLI::App& command, solver::PlannerOptions& o, bool solver
   command
       .add_option("--safety-margin", o.safety_margin,
                   "Planners keep d_min plus this margin between centres in their plans [m]")
+      ->capture_default_str();
+  command
+      .add_option("--track-margin", o.track_margin,
+                  "Planners keep this margin inside the track edges beyond the agent radius [m]")
       ->capture_default_str();
   command
       .add_option("--alpha-active", o.alpha_active,

@@ -71,6 +71,8 @@ std::vector<Error> PlannerOptions::validate() const {
   check(finite(d_min) && d_min > 0 && d_min <= 10, "d_min", "must be in (0, 10] m");
   check(finite(safety_margin) && safety_margin >= 0 && safety_margin <= 5, "safety_margin",
         "must be in [0, 5] m");
+  check(finite(track_margin) && track_margin >= 0 && track_margin <= 1, "track_margin",
+        "must be in [0, 1] m");
   check(finite(alpha_active) && alpha_active >= 0 && alpha_active <= 100, "alpha_active",
         "must be in [0, 100] 1/m");
   check(finite(alpha_inactive) && alpha_inactive >= 0 && alpha_inactive <= 100, "alpha_inactive",

@@ -206,6 +206,9 @@ OcpAgent PlannerBase::make_agent(int i, const Eigen::VectorXd& x0, bool* relaxed
   const TrackFrame fr = setup_.track->project(x0[0], x0[1], a.s_hint[0]);
   const double m0 = std::min(fr.w_left - fr.e, fr.w_right + fr.e);
   if (m0 < a.limits.radius - kPositionTolerance && relaxed != nullptr) *relaxed = true;
+  // The OCP's track rows keep the radius plus the margin; the snapshot is judged (above) and the
+  // fallbacks are checked by the radius alone.
+  a.limits.radius += setup_.options.track_margin;
   return a;
 }
 

@@ -826,6 +826,40 @@ TEST_CASE("an agent beyond an edge gets a flagged plan that steers it back (soft
   }
 }
 
+TEST_CASE("track_margin: plans keep it inside the edges; a snapshot within it is not off track") {
+  // Two quadrotors on the oval, the ego 0.5 of the margin inside radius + margin from the left
+  // edge: on the track (radius met) but inside the planners' margin. It is planned as a hard
+  // problem (not the soft retry of a violating snapshot) and every planned position from t = 1
+  // keeps radius + margin; without the margin the same plan may use the band.
+  for (PlannerKind kind : kKinds) {
+    const std::string name = to_string(kind);
+    CAPTURE(name);
+    RaceSetup setup = setup_of("oval", 2, ModelKind::quadrotor);
+    setup.options.track_margin = 0.05;
+    const Track& track = *setup.track;
+    const double radius = setup.agents[0].limits.radius;
+    const double e0 = track.width_left(2.0) - radius - 0.025;
+    const PlanRequest r = request_of({quad(track, 2.0, e0), quad(track, -1.0, -0.3)});
+    auto res = planner_of(kind, setup, 0)->plan(r);
+    REQUIRE(res.ok());
+    CHECK(res->status == PlanStatus::solved);
+    const Trajectory& plan = *res->plans[0];
+    double s = 2.0, closest = 1e9;
+    for (size_t t = 1; t < plan.states.size(); ++t) {
+      const TrackFrame f = track.project(plan.states[t][0], plan.states[t][1], s);
+      s = f.s;
+      closest = std::min({closest, f.w_left - f.e, f.w_right + f.e});
+    }
+    CHECK(closest >= radius + 0.05 - kTol);
+    CHECK(res->plan_violation <= kTol);  // the solver's own tolerance (~1e-8), not the band
+  }
+  PlannerOptions bad;
+  bad.track_margin = -0.01;
+  const auto errors = bad.validate();
+  REQUIRE(errors.size() == 1);
+  CHECK(errors[0].field == "track_margin");
+}
+
 // The brake plan itself (the last resort when nothing else is usable).
 TEST_CASE("the brake fallback decelerates at a_min down to v_min") {
   RaceSetup setup = setup_of("oval", 2);

@@ -90,6 +90,7 @@ TEST_CASE("race definitions: every planner option is read and written back") {
                         {"dt", 0.05},
                         {"d_min", 0.4},
                         {"safety_margin", 0.15},
+                        {"track_margin", 0.02},
                         {"alpha_active", 0.2},
                         {"alpha_inactive", 0.01},
                         {"active_threshold_m2", 3.0},

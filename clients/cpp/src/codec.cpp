@@ -90,6 +90,7 @@ json to_json(const RaceDefinition& d) {
   put(p, "dt", o.dt);
   put(p, "d_min", o.d_min);
   put(p, "safety_margin", o.safety_margin);
+  put(p, "track_margin", o.track_margin);
   put(p, "alpha_active", o.alpha_active);
   put(p, "alpha_inactive", o.alpha_inactive);
   put(p, "active_threshold_m2", o.active_threshold_m2);
@@ -199,6 +200,7 @@ RaceDefinition definition_from(const json& j) {
     get(p, "dt", &o.dt);
     get(p, "d_min", &o.d_min);
     get(p, "safety_margin", &o.safety_margin);
+    get(p, "track_margin", &o.track_margin);
     get(p, "alpha_active", &o.alpha_active);
     get(p, "alpha_inactive", &o.alpha_inactive);
     get(p, "active_threshold_m2", &o.active_threshold_m2);

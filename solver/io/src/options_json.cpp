@@ -23,6 +23,7 @@ const Field kFields[] = {
     {"dt", &PlannerOptions::dt},
     {"d_min", &PlannerOptions::d_min},
     {"safety_margin", &PlannerOptions::safety_margin},
+    {"track_margin", &PlannerOptions::track_margin},
     {"alpha_active", &PlannerOptions::alpha_active},
     {"alpha_inactive", &PlannerOptions::alpha_inactive},
     {"active_threshold_m2", &PlannerOptions::active_threshold_m2},

@@ -55,6 +55,12 @@ struct PlannerOptions {
   // off-track step instead of 2 and 7, 21 wins instead of 20; against reactive MPC (quadrotors)
   // the same 18/18 overtakes and no collision.
   double safety_margin = 0.2;  // [m]
+  // Planners keep their plans this much further inside the track's edges than the agent's radius
+  // (the OCP's track rows and its soft retry); the snapshot's own check and the simulator's
+  // off-track count use the radius alone, as safety_margin is to d_min. For a plant that follows
+  // plans with an error: on the realistic plant (sim/race_plant.hpp) drones planned to the edge
+  // flew 4-5 mm past it and half of the ego's plans were soft retries. 0: plans reach the radius.
+  double track_margin = 0.0;  // [m]
 
   // Algorithm 1 (adaptive aggressiveness): alpha = alpha_inactive when
   //   sum_i d(x_ego, x_i)^2 > (N - 1) * active_threshold_m2, else alpha_active.

@@ -118,9 +118,9 @@ struct AgentSpec {
 struct PlannerOptions {
   std::optional<int> horizon, max_iterations, seibr_max_rounds, equilibrium_starts;
   std::optional<std::string> equilibrium;  // potential | ego_best (RAPID's equilibrium selection)
-  std::optional<double> dt, d_min, safety_margin, alpha_active, alpha_inactive, active_threshold_m2,
-      deadline_ms, tolerance, collision_prune_margin, seibr_alpha_s, seibr_neighbourhood,
-      seibr_tolerance;
+  std::optional<double> dt, d_min, safety_margin, track_margin, alpha_active, alpha_inactive,
+      active_threshold_m2, deadline_ms, tolerance, collision_prune_margin, seibr_alpha_s,
+      seibr_neighbourhood, seibr_tolerance;
   std::optional<bool> warm_start;
 };
 
