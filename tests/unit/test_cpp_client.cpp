@@ -274,10 +274,12 @@ TEST_CASE("plan: RAPID's equilibrium selection, set in the race definition, repo
   auto def = quad_race();
   def.planner.equilibrium = "ego_best";
   def.planner.equilibrium_starts = 3;
+  def.planner.track_margin = 0.01;
   auto id = client.create_race(def);
   REQUIRE(id.ok());
   auto race = client.race(*id);
   REQUIRE(race.ok());
+  CHECK(race->definition.planner.track_margin.value_or(0) == 0.01);
   CHECK(race->definition.planner.equilibrium.value_or("") == "ego_best");
   CHECK(race->definition.planner.equilibrium_starts.value_or(0) == 3);
   auto plan = client.plan(*id, grid_request(0.5));

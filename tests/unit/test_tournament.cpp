@@ -481,6 +481,7 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   p.dt = 0.1 + 1e-12;
   p.d_min = 0.31;
   p.safety_margin = 0.17;
+  p.track_margin = 0.015;
   p.alpha_active = 0.3;
   p.alpha_inactive = 0.01;
   p.active_threshold_m2 = 3.5;
@@ -529,6 +530,7 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   CHECK(q.dt == p.dt);
   CHECK(q.d_min == p.d_min);
   CHECK(q.safety_margin == p.safety_margin);
+  CHECK(q.track_margin == p.track_margin);
   CHECK(q.alpha_active == p.alpha_active);
   CHECK(q.alpha_inactive == p.alpha_inactive);
   CHECK(q.active_threshold_m2 == p.active_threshold_m2);
@@ -556,7 +558,7 @@ TEST_CASE("tournament options JSON: every field round trips, bad fields are name
   for (const PlantNumber& n : kPlantNumbers) CHECK(b.plant.*n.member == o.plant.*n.member);
   CHECK(rapid::io::tournament_options_json(o)["plant"].size() == 5);
   // The writer writes every key the reader knows: nothing is left at a default by omission.
-  CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 20);
+  CHECK(rapid::io::tournament_options_json(o)["planner"].size() == 21);
 
   // Unset max_steps stays unset; an empty object is the defaults.
   TournamentOptions d;
