@@ -96,19 +96,26 @@ struct StepLog {
   std::vector<Eigen::VectorXd> states;
 };
 
-// A seeded two-car race on the hairpin: the RAPID ego (options `o`) starts behind a reactive MPC
-// opponent that is 0.1 m/s slower; both planners' first controls are applied each step.
-std::vector<StepLog> race(const PlannerOptions& o, int steps) {
-  auto track = track_named("hairpin");
+// Two Dubins cars with the model's default limits on `track`, planner options `o`.
+RaceSetup two_cars(std::shared_ptr<const Track> track, const char* first, const char* second,
+                   const PlannerOptions& o) {
   RaceSetup setup;
-  setup.track = track;
+  setup.track = std::move(track);
   setup.options = o;
-  for (const char* id : {"front", "ego"}) {
+  for (const char* id : {first, second}) {
     AgentSpec a;
     a.id = id;
     a.limits = default_limits(ModelKind::dubins);
     setup.agents.push_back(a);
   }
+  return setup;
+}
+
+// A seeded two-car race on the hairpin: the RAPID ego (options `o`) starts behind a reactive MPC
+// opponent that is 0.1 m/s slower; both planners' first controls are applied each step.
+std::vector<StepLog> race(const PlannerOptions& o, int steps) {
+  auto track = track_named("hairpin");
+  RaceSetup setup = two_cars(track, "front", "ego", o);
   setup.agents[0].limits.v_max = 2.4;
   setup.agents[1].limits.v_max = 2.5;
   auto ego = make_planner(PlannerKind::rapid, setup, 1);
@@ -150,15 +157,7 @@ TEST_CASE("a constructed duel: the hold-the-line candidate is better for the ego
   // straight; no warm start yet, so the warm start is the cold guess. Holding the line is an
   // equilibrium with a higher potential but a lower J^ego than the one P's solve finds.
   auto track = track_named("hairpin");
-  RaceSetup setup;
-  setup.track = track;
-  setup.options = ego_best(3);
-  for (const char* id : {"ego", "opp"}) {
-    AgentSpec a;
-    a.id = id;
-    a.limits = default_limits(ModelKind::dubins);
-    setup.agents.push_back(a);
-  }
+  RaceSetup setup = two_cars(track, "ego", "opp", ego_best(3));
   setup.agents[0].limits.v_max = 2.4;
   PlanRequest r;
   r.states = {car(*track, 10.1, 0.0, 2.3), car(*track, 10.1 - 0.55, 0.0, 2.5)};
@@ -276,15 +275,7 @@ TEST_CASE("the selection is deterministic") {
 
 TEST_CASE("an overlapping snapshot has no candidate: today's soft plan, chosen none") {
   auto track = track_named("oval");
-  RaceSetup setup;
-  setup.track = track;
-  setup.options = ego_best(3);
-  for (const char* id : {"a", "b"}) {
-    AgentSpec s;
-    s.id = id;
-    s.limits = default_limits(ModelKind::dubins);
-    setup.agents.push_back(s);
-  }
+  RaceSetup setup = two_cars(track, "a", "b", ego_best(3));
   RaceSetup potential = setup;
   potential.options = PlannerOptions{};
   PlanRequest r;
