@@ -25,14 +25,16 @@ class AdmissionTest(DaemonTestCase):
     """Races planned on the daemon's own threads (ipm): one solve slot."""
     daemon_args = ("--workers", "1")
     solver = "ipm"
-    # Heavy: ipm at 14 agents, horizon 50 (about 0.3 s a plan here, quiet); Ipopt at 10 agents,
+    # Heavy: ipm at 16 agents, horizon 50 (0.22-0.24 s a cold plan here, quiet, at 7c59f4f; 14
+    # agents took 0.15 s once the solver got faster, which a light plan cut off 0.13-0.18 s after
+    # the heavy one started no longer outlasted on a fresh machine); Ipopt at 10 agents,
     # horizon 50 (about a second). A light plan takes 1-2 ms with ipm, 5-10 with Ipopt: the
     # light deadlines (`deadline_ms`) are far above a light plan's time and far below a heavy
     # one's. Heavy plans queue behind each other (several seconds each when the machine is
     # loaded): the daemon's request timeout must not be what ends them.
-    heavy_agents, heavy_horizon = 14, 50
+    heavy_agents, heavy_horizon = 16, 50
     deadline_ms = 20
-    config = {"limits": {"deadline_margin_ms": 0, "max_agents": 14,
+    config = {"limits": {"deadline_margin_ms": 0, "max_agents": 16,
                          "request_timeout_ms": int(120000 * TIMEOUT_SCALE)}}
 
     def setUp(self) -> None:
@@ -149,7 +151,7 @@ class AdmissionTest(DaemonTestCase):
             self.light_plan()
         skipped_before = self.counter("rapid_worker_skipped_plans_total")
         threads = self.heavy_in_background(1)
-        time.sleep(0.1)  # the heavy plan is being solved
+        time.sleep(0.05)  # the heavy plan is being solved (sent 0.05 s before this sleep)
         # Expected: two light plans' time, so admitted; but the heavy plan holds the slot far
         # longer: not started by its deadline (margin 0) -> 503 then.
         self.assert_overloaded(self.deadline_ms + 10, "not started")

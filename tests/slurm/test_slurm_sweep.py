@@ -3,7 +3,8 @@
 
 Starts its own munged (own key and socket) and a slurmctld + slurmd pair (a generated
 slurm.conf: this host as the one node on 127.0.0.1, free ports, every directory in a temp dir,
-no cgroups: proctrack/linuxproc, task/none), then runs a sweep of two grid cells twice: locally
+no cgroups used: proctrack/linuxproc, task/none, and a cgroup.conf that keeps slurmd from
+requiring a mounted cgroup filesystem), then runs a sweep of two grid cells twice: locally
 (as without Slurm), and with --slurm 2 --wait (a two-task job array, task K running shard K/2
 of both cells, then the merge job with --dependency=afterok). Each merged JSON must equal the
 local run's, solve times and "machine" aside (wall clock, facts of the runs). Stops the daemons
@@ -118,6 +119,13 @@ PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP
 """
         with open(self.env["SLURM_CONF"], "w") as f:
             f.write(conf)
+        # slurmd 22.05 initialises a cgroup plugin whatever the proctrack and task plugins are;
+        # the default (autodetect) fails where /sys/fs/cgroup is not mounted (the fresh-machine
+        # chroot: "No filesystem mounted on /sys/fs/cgroup", slurmd exits 1). The v1 plugin
+        # touches no hierarchy until a cgroup plugin uses one, and none does here (22.05 has no
+        # "disabled"): slurmd starts with or without cgroups mounted.
+        with open(os.path.join(os.path.dirname(self.env["SLURM_CONF"]), "cgroup.conf"), "w") as f:
+            f.write("CgroupPlugin=cgroup/v1\n")
         self.spawn("slurmctld", ["slurmctld", "-D", "-f", self.env["SLURM_CONF"]])
         self.spawn("slurmd", ["slurmd", "-D", "-N", host, "-f", self.env["SLURM_CONF"]])
 
