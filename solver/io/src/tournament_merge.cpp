@@ -83,15 +83,17 @@ std::string value_at(const json& j, const std::string& path) {
 // What the totals index by agent must have one entry per agent (a hand-edited file might not).
 std::optional<std::string> record_problem(const sim::RaceRecord& r, int agents) {
   const std::size_t n = static_cast<std::size_t>(agents);
-  const bool sized = r.planners.size() == n && r.v_max.size() == n &&
-                     r.initial_states.size() == n && r.initial_s.size() == n &&
-                     r.finish_time.size() == n && r.fallbacks.size() == n &&
-                     r.failed_plans.size() == n && r.offtrack_steps.size() == n &&
-                     r.clamped_controls.size() == n && r.solve_ms.size() == n;
+  const bool sized =
+      r.planners.size() == n && r.v_max.size() == n && r.initial_states.size() == n &&
+      r.initial_s.size() == n && r.finish_time.size() == n && r.fallbacks.size() == n &&
+      r.failed_plans.size() == n && r.offtrack_steps.size() == n &&
+      r.clamped_controls.size() == n && r.solve_ms.size() == n && r.selections.size() == n &&
+      r.selection_switches.size() == n && r.chosen_starts.size() == n && r.selection_ms.size() == n;
   if (!sized) return "its per-agent lists do not have one entry per agent";
   if (r.steps < 0) return "its steps are negative";
   for (const std::vector<int>* counts :
-       {&r.fallbacks, &r.failed_plans, &r.offtrack_steps, &r.clamped_controls}) {
+       {&r.fallbacks, &r.failed_plans, &r.offtrack_steps, &r.clamped_controls, &r.selections,
+        &r.selection_switches}) {
     for (int c : *counts) {
       if (c < 0 || c > r.steps) return "its per-agent counts are not in [0, steps]";
     }
